@@ -1,0 +1,13 @@
+# decoup configuration. Every key is typed by decoup/config.py (unknown keys and wrong types fail).
+# Override on the command line: `decoup config show cabinets.split=test preset=smoke`.
+defaults:
+  - schema
+  - cabinets: procedural
+  - robot: mobile_panda
+  - sim: cpu
+  - preset: quick   # smoke (seconds, tests) | quick (the embedded default main job) | paper (the paper's budgets)
+  - _self_
+
+outputs_dir: outputs   # where artifacts go: <outputs_dir>/<stage>/<run-id>/
+seed: 0
+device: auto           # auto | cpu | cuda (torch device for learning stages)

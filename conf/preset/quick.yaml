@@ -1,0 +1,7 @@
+# @package _global_
+# The embedded default main job: minutes on 2 CPU cores, results that mean something.
+preset_name: quick
+robot:
+  camera: {width: 64, height: 64}
+preview: {cols: 5, size: 192, shader: default}
+oracle: {episodes_per_cabinet: 4}

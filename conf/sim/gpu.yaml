@@ -1,0 +1,7 @@
+# ManiSkill 3 on the GPU physics backend: num_envs batched environments in one process.
+backend: physx_cuda
+render_backend: gpu
+num_envs: 256
+max_episode_steps: 200
+reward_mode: normalized_dense
+open_extent: 0.9

@@ -1,0 +1,164 @@
+"""`decoup` command line: parse flags and hydra overrides, compose the config, call one function. Nothing else.
+
+Every command takes hydra overrides (`key=value`, e.g. `cabinets.split=test preset=smoke`) and the flags it lists
+in its --help, each flag a shorthand for one config key (`--split test` is `cabinets.split=test`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+from decoup import __version__
+from decoup.errors import UserError
+
+EPILOG = """\
+configuration: every command takes hydra overrides, key=value, after its flags, e.g.
+  decoup config show preset=smoke cabinets.split=test outputs_dir=/tmp/runs
+presets: preset=smoke (seconds, tests) | preset=quick (default) | preset=paper (the paper's budgets)
+'decoup config show' prints every key with its value."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (cause and fix) and exit code 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}; see '{self.prog} --help'\n")
+        sys.exit(2)
+
+
+# A command's flags: (flag, config key, help). The value is passed as the override `key=value`.
+Flag = tuple[str, str, str]
+
+CABINET_FLAGS: list[Flag] = [
+    ("--split", "cabinets.split", "cabinet split: train | test | all"),
+    ("--train-size", "cabinets.train_size", "training cabinets used: 5 | 10 | 15"),
+    ("--split-id", "cabinets.split_id", "0: the fixed split; 1-3: the paper's random splits (Table II)"),
+    ("--source", "cabinets.source", "procedural (the embedded default) | partnet"),
+    ("--root", "cabinets.root", "PartNet-Mobility folder holding dataset/<id>/mobility.urdf"),
+]
+COMMON_FLAGS: list[Flag] = [
+    ("--preset", "preset", "smoke | quick | paper"),
+    ("--outputs-dir", "outputs_dir", "where artifacts are written (default outputs/)"),
+    ("--seed", "seed", "random seed"),
+]
+
+
+def _add_command(sub, name: str, help: str, description: str, flags: list[Flag], run: Callable) -> argparse.ArgumentParser:
+    p = sub.add_parser(name, help=help, description=description, epilog=EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    for flag, key, text in flags:
+        p.add_argument(flag, dest=f"flag:{key}", metavar="VALUE", help=f"{text} (= {key}=VALUE)")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="hydra overrides")
+    p.set_defaults(run=run)
+    return p
+
+
+def _overrides(args: argparse.Namespace) -> list[str]:
+    out = []
+    for dest, value in vars(args).items():
+        if dest.startswith("flag:") and value is not None:
+            out.append(f"{dest[5:]}={value}")
+    for item in args.overrides:
+        if "=" not in item:
+            raise UserError(f"'{item}' is not an override", "write overrides as key=value, e.g. cabinets.split=test")
+        out.append(item)
+    return out
+
+
+def _load(args: argparse.Namespace):
+    from decoup import config
+
+    return config.load(_overrides(args))
+
+
+# ---- commands ------------------------------------------------------------------------------------------
+def cmd_doctor(args):
+    from decoup import doctor
+
+    return doctor.run(_load(args))
+
+
+def cmd_config_show(args):
+    from decoup import config
+
+    print(config.to_yaml(_load(args)), end="")
+    return 0
+
+
+def cmd_cabinets_list(args):
+    from decoup.sim import catalog
+
+    return catalog.print_list(_load(args))
+
+
+def cmd_cabinets_preview(args):
+    from decoup.stages import preview_cabinets
+
+    return preview_cabinets.run(_load(args))
+
+
+def cmd_oracle(args):
+    from decoup.stages import oracle
+
+    return oracle.run(_load(args))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(
+        prog="decoup",
+        description="decoup: decoupled skill learning (floating-gripper RL) and whole-body control (QP) for "
+                    "generalizable drawer opening, on ManiSkill 3.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"decoup {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="<command>", parser_class=OneLineParser)
+    _add_command(sub, "doctor", "check the installation: packages, Vulkan device, physics+render, torch",
+                 "Print versions of the key packages, the Vulkan device SAPIEN uses (GPU or lavapipe), run a "
+                 "10-step physics + render check and report torch threads/device. Exit 2 with a remedy line "
+                 "for each failure.", COMMON_FLAGS[:1], cmd_doctor)
+
+    cfg = sub.add_parser("config", help="show the resolved configuration",
+                         description="Configuration commands.", formatter_class=argparse.RawDescriptionHelpFormatter)
+    cfg_sub = cfg.add_subparsers(dest="subcommand", metavar="<subcommand>", parser_class=OneLineParser, required=True)
+    _add_command(cfg_sub, "show", "print the resolved configuration (with your overrides applied)",
+                 "Print the configuration that a command with these overrides would run with.",
+                 COMMON_FLAGS + CABINET_FLAGS, cmd_config_show)
+
+    cab = sub.add_parser("cabinets", help="list or preview the cabinet catalog",
+                         description="The cabinet catalog: 25 procedural cabinets (15 train / 10 test) by default.")
+    cab_sub = cab.add_subparsers(dest="subcommand", metavar="<subcommand>", parser_class=OneLineParser, required=True)
+    _add_command(cab_sub, "list", "list cabinets of the selected split with their drawers and handles",
+                 "List the cabinets of the selected split: id, size, drawers, handle families.",
+                 COMMON_FLAGS + CABINET_FLAGS, cmd_cabinets_list)
+    _add_command(cab_sub, "preview", "render a PNG contact sheet of the selected cabinets (SAPIEN)",
+                 "Render each selected cabinet with SAPIEN, target drawers half open, into one PNG contact sheet "
+                 "(an artifact under <outputs_dir>/cabinet-preview/).", COMMON_FLAGS + CABINET_FLAGS,
+                 cmd_cabinets_preview)
+    _add_command(sub, "oracle", "run the scripted opener on every cabinet of a split (task sanity check)",
+                 "Drive the floating gripper with the privileged scripted opener (reach the handle, close, pull "
+                 "along the joint axis) for oracle.episodes_per_cabinet seeded episodes per cabinet; report "
+                 "success rate, episode length and the reward per stage. Writes an 'oracle' artifact.",
+                 COMMON_FLAGS + CABINET_FLAGS, cmd_oracle)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "run", None):
+        parser.print_help()
+        return 0 if args.command is None else 2
+    try:
+        code = args.run(args) or 0
+    except UserError as exc:
+        sys.stderr.write(f"decoup: error: {exc}\n")
+        code = exc.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("decoup: interrupted\n")
+        code = 130
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()

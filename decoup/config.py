@@ -1,0 +1,191 @@
+"""The configuration: a typed schema (unknown keys and wrong types fail), composed by hydra from conf/.
+
+`load(overrides)` is the only entry point the CLI uses. Every failure is a `UserError` naming the key, raised
+before any stage does work.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from decoup.errors import UserError
+
+CONF_DIR = Path(os.environ.get("DECOUP_CONF", Path(__file__).resolve().parent.parent / "conf"))
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass
+class CabinetsConfig:
+    source: str = "procedural"  # procedural | partnet
+    catalog: str = "default"  # committed catalog data/cabinets/<catalog>.json (procedural source)
+    root: str | None = None  # partnet: the folder holding dataset/<id>/mobility*.urdf
+    split: str = "train"  # train | test | all
+    split_id: int = 0  # 0: the fixed split; 1-3: the random splits of the paper's Table II
+    train_size: int = 15  # how many of the split's training cabinets are used: 5 | 10 | 15
+    ids: list[str] = field(default_factory=list)  # explicit cabinet ids; overrides split when set
+    n: int = 25  # size of a generated family (decoup cabinets list/preview with source=procedural)
+    family_seed: int = 0  # seed of a generated family; catalog=generated uses n and family_seed
+
+
+@dataclass
+class CameraConfig:
+    width: int = 64
+    height: int = 64
+    fov_deg: float = 60.0
+    shader: str = "minimal"  # minimal | default | rt (rt is slow on CPU)
+
+
+@dataclass
+class RobotConfig:
+    name: str = "mobile_panda"
+    arm_vel_limit: float = 3.141592653589793  # rad/s, the paper's joint velocity limit
+    base_vel_limit: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5, 0.5])  # x, y (m/s), yaw (rad/s), lift (m/s)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+
+@dataclass
+class SimConfig:
+    backend: str = "physx_cpu"  # physx_cpu | physx_cuda
+    render_backend: str = "auto"  # auto (GPU if one, else lavapipe) | cpu | gpu
+    num_envs: int = 1
+    max_episode_steps: int = 200
+    reward_mode: str = "normalized_dense"  # dense | normalized_dense | sparse
+    open_extent: float = 0.9  # success: target joint at >= 90% of its travel, drawer static
+
+
+@dataclass
+class PreviewConfig:
+    cols: int = 5
+    size: int = 192  # pixels per tile
+    shader: str = "default"
+
+
+@dataclass
+class OracleConfig:
+    episodes_per_cabinet: int = 4
+
+
+@dataclass
+class Config:
+    preset_name: str = "quick"
+    outputs_dir: str = "outputs"
+    seed: int = 0
+    device: str = "auto"  # auto | cpu | cuda
+    cabinets: CabinetsConfig = field(default_factory=CabinetsConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    preview: PreviewConfig = field(default_factory=PreviewConfig)
+    oracle: OracleConfig = field(default_factory=OracleConfig)
+
+
+CHOICES = {
+    "cabinets.source": ("procedural", "partnet"),
+    "cabinets.split": ("train", "test", "all"),
+    "cabinets.split_id": (0, 1, 2, 3),
+    "cabinets.train_size": (5, 10, 15),
+    "robot.camera.shader": ("minimal", "default", "rt"),
+    "preview.shader": ("minimal", "default", "rt"),
+    "sim.backend": ("physx_cpu", "physx_cuda"),
+    "sim.render_backend": ("auto", "cpu", "gpu"),
+    "sim.reward_mode": ("dense", "normalized_dense", "sparse"),
+    "device": ("auto", "cpu", "cuda"),
+}
+POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_envs", "sim.max_episode_steps",
+            "preview.cols", "preview.size", "oracle.episodes_per_cabinet")
+
+
+def _register_schema() -> None:
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="schema", node=Config)
+
+
+def _one_line(exc: BaseException) -> str:
+    """Hydra/omegaconf errors span lines and hide the useful part in __cause__: make one line that names the key."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    msg = lines[0] if lines else type(exc).__name__
+    if "Available options" in str(exc):
+        i = lines.index(next(ln for ln in lines if ln.startswith("Available options")))
+        opts = [ln for ln in lines[i + 1:] if not ln.startswith(("Config search path", "provider="))]
+        msg += f" (available: {', '.join(opts)})"
+    cause = exc.__cause__
+    if cause is not None:
+        clines = [ln.strip() for ln in str(cause).splitlines() if ln.strip()]
+        key = next((ln[len("full_key:"):].strip() for ln in clines if ln.startswith("full_key:")), "")
+        msg = f"{clines[0]}" + (f" (key '{key}')" if key else "")
+    return msg
+
+
+def _unknown_keys(node, schema, prefix: str = "") -> list[str]:
+    """Keys present in the composed config but absent from the schema (e.g. added with hydra's '+key=')."""
+    out = []
+    for key in node:
+        path = f"{prefix}{key}"
+        if key not in schema:
+            out.append(path)
+        elif isinstance(node[key], DictConfig) and isinstance(schema[key], DictConfig):
+            out += _unknown_keys(node[key], schema[key], f"{path}.")
+    return out
+
+
+def load(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Compose conf/config.yaml with `overrides` (hydra syntax), check it against the schema and the choices."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    if not (CONF_DIR / "config.yaml").is_file():
+        raise UserError(f"no config.yaml in {CONF_DIR}", "run from a decoup checkout or set DECOUP_CONF=<repo>/conf")
+    _register_schema()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException, ValueError) as exc:
+        raise UserError(f"bad configuration override: {_one_line(exc)}",
+                        "see 'decoup config show' for the keys and their values") from None
+    finally:
+        GlobalHydra.instance().clear()
+    unknown = _unknown_keys(cfg, OmegaConf.structured(Config))
+    if unknown:
+        raise UserError(f"unknown configuration key '{unknown[0]}'",
+                        "see 'decoup config show' for the keys and their values")
+    validate(cfg)
+    return cfg
+
+
+def validate(cfg: DictConfig) -> None:
+    for key, allowed in CHOICES.items():
+        value = OmegaConf.select(cfg, key)
+        if value not in allowed:
+            raise UserError(f"bad value for '{key}': {value!r}", f"use one of {', '.join(map(str, allowed))}")
+    for key in POSITIVE:
+        value = OmegaConf.select(cfg, key)
+        if value is None or value <= 0:
+            raise UserError(f"bad value for '{key}': {value!r}", "use a positive integer")
+    if not 0.0 < cfg.sim.open_extent <= 1.0:
+        raise UserError(f"bad value for 'sim.open_extent': {cfg.sim.open_extent}", "use a fraction in (0, 1]")
+    if cfg.cabinets.source == "partnet" and not cfg.cabinets.root:
+        raise UserError("cabinets.source=partnet needs cabinets.root",
+                        "pass cabinets.root=PATH (the folder holding dataset/<id>/mobility.urdf)")
+    if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:
+        raise UserError(f"bad value for 'robot.base_vel_limit': {list(cfg.robot.base_vel_limit)}",
+                        "give 4 positive limits: x, y (m/s), yaw (rad/s), lift (m/s)")
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg, resolve=True)
+
+
+def to_dict(cfg: DictConfig) -> dict:
+    return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+
+
+def outputs_dir(cfg: DictConfig) -> Path:
+    path = Path(cfg.outputs_dir)
+    return path if path.is_absolute() else Path.cwd() / path

@@ -1,0 +1,127 @@
+"""The artifact store: atomic publication, hash verification, resolution by id/path/latest, lineage, errors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from decoup.artifacts import ArtifactStore
+from decoup.errors import UserError
+
+
+def _write(store, kind="policy", payload=b"weights", parents=None, run_id=None, **kw):
+    with store.write(kind, schema_version=1, config={"seed": 0}, parents=parents, run_id=run_id) as w:
+        (w.dir / "weights.bin").write_bytes(payload)
+        (w.dir / "sub").mkdir()
+        (w.dir / "sub" / "curve.csv").write_text("step,success\n0,0.0\n")
+        w.metrics["success"] = 0.5
+        w.extra.update(kw)
+    return store.resolve(kind, w.run_id)
+
+
+def test_manifest_records_everything(tmp_path):
+    store = ArtifactStore(tmp_path)
+    art = _write(store, parents={"cabinets": "abc"}, state_layout="v1")
+    m = art.manifest
+    assert m["kind"] == "policy" and m["schema_version"] == 1 and m["config"] == {"seed": 0}
+    assert m["parents"] == {"cabinets": "abc"}
+    assert set(m["files"]) == {"weights.bin", "sub/curve.csv"}
+    assert all(len(f["sha256"]) == 64 for f in m["files"].values())
+    assert m["metrics"] == {"success": 0.5} and m["state_layout"] == "v1"
+    assert m["created"] and m["code_version"].startswith("0.")
+
+
+def test_lineage_resolves_parent(tmp_path):
+    store = ArtifactStore(tmp_path)
+    parent = _write(store, kind="dataset")
+    child = _write(store, kind="vision", parents={"dataset": parent.id})
+    assert store.resolve("dataset", child.manifest["parents"]["dataset"]).path == parent.path
+
+
+def test_exception_mid_write_leaves_nothing(tmp_path):
+    store = ArtifactStore(tmp_path)
+    with pytest.raises(RuntimeError), store.write("policy", schema_version=1, config={}) as w:
+        (w.dir / "weights.bin").write_bytes(b"half")
+        raise RuntimeError("crash")
+    assert store.list("policy") == []
+    assert list((tmp_path / "policy").iterdir()) == []
+    with pytest.raises(UserError, match="no policy artifact"):
+        store.resolve("policy")
+
+
+def test_sigkill_mid_write_leaves_no_resolvable_artifact(tmp_path):
+    store = ArtifactStore(tmp_path)
+    good = _write(store)
+    script = textwrap.dedent(f"""
+        import os, signal, sys
+        from decoup.artifacts import ArtifactStore
+        with ArtifactStore({str(tmp_path)!r}).write("policy", schema_version=1, config={{}}) as w:
+            (w.dir / "weights.bin").write_bytes(b"half written")
+            print("writing", flush=True)
+            os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert proc.returncode == -signal.SIGKILL and "writing" in proc.stdout
+    leftovers = [p.name for p in (tmp_path / "policy").iterdir()]
+    assert any(n.startswith(".tmp-") for n in leftovers)  # the partial write is there...
+    assert [a.id for a in store.list("policy")] == [good.id]  # ...but it never resolves
+    assert store.resolve("policy", "latest").id == good.id
+
+
+def test_latest_is_newest(tmp_path):
+    store = ArtifactStore(tmp_path)
+    a = _write(store, run_id="20260101-000000-aaaaaa")
+    b = _write(store, run_id="20260101-000001-bbbbbb")
+    assert store.resolve("policy").id == b.id
+    assert store.resolve("policy", a.id).id == a.id
+    assert store.resolve("policy", str(a.path)).id == a.id
+
+
+def test_flipped_byte_names_the_file(tmp_path):
+    store = ArtifactStore(tmp_path)
+    art = _write(store)
+    path = art.path / "sub" / "curve.csv"
+    data = bytearray(path.read_bytes())
+    data[3] ^= 0x01
+    path.write_bytes(bytes(data))
+    with pytest.raises(UserError, match=r"sub/curve.csv.*sha256"):
+        store.resolve("policy", art.id)
+
+
+def test_missing_file_and_bad_manifest(tmp_path):
+    store = ArtifactStore(tmp_path)
+    art = _write(store)
+    os.remove(art.path / "weights.bin")
+    with pytest.raises(UserError, match="weights.bin.*missing"):
+        store.resolve("policy", art.id)
+    (art.path / "manifest.json").write_text("{not json")
+    with pytest.raises(UserError, match="corrupted"):
+        store.resolve("policy", art.id)
+
+
+def test_incompatible_schema_and_layout(tmp_path):
+    store = ArtifactStore(tmp_path)
+    art = _write(store, state_layout="v1")
+    with pytest.raises(UserError, match="schema version 1"):
+        store.resolve("policy", art.id, schema_version=2)
+    with pytest.raises(UserError, match="state_layout"):
+        store.resolve("policy", art.id, expect={"state_layout": "v2"})
+    with pytest.raises(UserError, match="kind 'policy'"):
+        store.resolve("dataset", str(art.path))
+
+
+def test_not_found_names_the_producing_command(tmp_path):
+    store = ArtifactStore(tmp_path)
+    with pytest.raises(UserError, match="decoup oracle"):
+        store.resolve("oracle")
+    with pytest.raises(UserError, match="not found"):
+        store.resolve("oracle", "nope")
+
+
+def test_manifest_is_json_with_sorted_files(tmp_path):
+    art = _write(ArtifactStore(tmp_path))
+    assert json.loads((art.path / "manifest.json").read_text())["id"] == art.id

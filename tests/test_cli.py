@@ -1,0 +1,62 @@
+"""The command line: help, config show, and every user-error path (exit 2, one line, no traceback)."""
+
+import pytest
+import yaml
+
+from tests.conftest import assert_user_error, run_cli
+
+
+def test_help_lists_commands():
+    proc = run_cli("--help")
+    assert proc.returncode == 0
+    for command in ("doctor", "config", "cabinets", "oracle"):
+        assert command in proc.stdout
+
+
+@pytest.mark.parametrize("command", [["doctor"], ["config", "show"], ["cabinets", "list"], ["cabinets", "preview"],
+                                     ["oracle"]])
+def test_command_help_explains_options(command):
+    proc = run_cli(*command, "--help")
+    assert proc.returncode == 0, proc.stderr
+    assert "key=value" in proc.stdout and "preset" in proc.stdout
+
+
+def test_config_show_applies_flags_overrides_and_presets(tmp_path):
+    proc = run_cli("config", "show", "--split", "test", "preset=smoke", f"outputs_dir={tmp_path}", "seed=7")
+    assert proc.returncode == 0, proc.stderr
+    cfg = yaml.safe_load(proc.stdout)
+    assert cfg["cabinets"]["split"] == "test"
+    assert cfg["preset_name"] == "smoke"
+    assert cfg["outputs_dir"] == str(tmp_path)
+    assert cfg["seed"] == 7
+    assert cfg["robot"]["camera"]["width"] == 32  # from the smoke preset
+
+
+def test_default_preset_is_quick():
+    cfg = yaml.safe_load(run_cli("config", "show").stdout)
+    assert cfg["preset_name"] == "quick"
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["foo=1"], "foo"),
+    (["+foo=1"], "foo"),
+    (["cabinets.bogus=1"], "cabinets.bogus"),
+    (["seed=abc"], "seed"),
+    (["cabinets.train_size=1.5"], "cabinets.train_size"),
+    (["cabinets.train_size=7"], "cabinets.train_size"),
+    (["cabinets.split=validation"], "cabinets.split"),
+    (["--split", "validation"], "cabinets.split"),
+    (["preset=nope"], "preset/nope"),
+    (["robot.camera=3"], "robot.camera"),
+    (["robot.camera.width=0"], "robot.camera.width"),
+    (["sim.open_extent=1.5"], "sim.open_extent"),
+    (["cabinets.source=partnet"], "cabinets.root"),
+    (["notanoverride"], "notanoverride"),
+    (["--bogus", "1"], "--bogus"),
+])
+def test_bad_configuration_is_one_line_exit_2(args, needle):
+    assert_user_error(run_cli("config", "show", *args), needle)
+
+
+def test_unknown_command_is_one_line_exit_2():
+    assert_user_error(run_cli("frobnicate"), "frobnicate")
