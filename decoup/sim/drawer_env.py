@@ -1,0 +1,292 @@
+"""`DecoupDrawer-v1`: open the target drawer of a cabinet, ManiSkill1 style (200 steps, 90% opening, dense
+staged reward), with the floating gripper or the mobile Panda.
+
+**Randomizations** (per episode on the CPU backend, where the scene is rebuilt every reset; per environment
+on the GPU backend):
+- the cabinet, drawn from the configured split; the target drawer, drawn among its drawers;
+- drawer joint friction U(0.05, 0.15) and damping U(5, 20), as ManiSkill1;
+- the robot base 1.6-1.8 m from the cabinet centre at bearing 0.9pi-1.1pi, facing it within +-0.05pi
+  (ManiSkill1's placement); the floating gripper starts where the robot's hand rests for that base pose,
+  plus small noise. All drawers start closed.
+
+**Success**: the target joint is at >= `open_extent` (0.9) of its travel and the drawer is static
+(|v| <= 0.1 m/s, |w| <= 1 rad/s). The episode terminates on success and is truncated at 200 steps.
+
+**Reward** (`dense`): ManiSkill1's `OpenCabinetDrawerEnv.compute_dense_reward` (ManiSkill-Legacy), batched:
+the handle is its grasp box, so finger-to-handle distances and the signed distance between the fingers are
+exact box distances instead of sampled mesh points. `normalized_dense` maps it affinely to about [0, 1].
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sapien
+import torch
+
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.building.ground import build_ground
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs import Articulation, Link, Pose
+from mani_skill.utils.structs.types import SimConfig
+
+from decoup.sim import floating_gripper as fg
+from decoup.sim.cabinets import FRONT_THICKNESS, CabinetSpec, build_cabinet
+from decoup.sim.state import LAYOUT
+
+ENV_ID = "DecoupDrawer-v1"
+MAX_EPISODE_STEPS = 200
+CABINET_COLLISION_BIT = 29
+FRICTION_RANGE = (0.05, 0.15)
+DAMPING_RANGE = (5.0, 20.0)
+# Where the mobile Panda's hand rests in its base frame (rest arm pose); the floating gripper starts there.
+HAND_REST_IN_BASE = np.array([0.62, 0.0, 0.78])
+START_NOISE_POS, START_NOISE_ROT = 0.02, 0.05
+# ManiSkill1's coefficients.
+VEL_COEF, DIST_COEF = 1.5, 0.5
+DENSE_MAX = -3.5  # best possible: stage -2 (static after success), terms -1.5
+DENSE_MIN = -17.5  # nominal worst: far away (>= 1.5 m), wrong orientation, nothing between the fingers
+
+
+def _nc(x: torch.Tensor, lo: float, hi) -> torch.Tensor:
+    """ManiSkill1's normalize_and_clip_in_interval."""
+    return ((x - lo) / (hi - lo)).clamp(0.0, 1.0)
+
+
+def _rot_angle(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
+    """Rotation angle (rad, [0, pi]) between batched rotation matrices."""
+    tr = torch.einsum("bij,bij->b", Ra, Rb)  # trace(Ra^T Rb)
+    return torch.arccos(((tr - 1) / 2).clamp(-1.0, 1.0))
+
+
+def box_signed_distance(p: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
+    """Signed distance of points p [b, n, 3] (box frame) to boxes with half sizes [b, 3]: > 0 inside (trimesh's
+    convention, as ManiSkill1 used), < 0 outside."""
+    q = p.abs() - half[:, None, :]
+    outside = q.clamp(min=0).norm(dim=-1)
+    inside = q.max(dim=-1).values.clamp(max=0)
+    return -(outside + inside)
+
+
+@register_env(ENV_ID, max_episode_steps=MAX_EPISODE_STEPS)
+class DecoupDrawerEnv(BaseEnv):
+    SUPPORTED_ROBOTS = ["decoup_floating_gripper", "decoup_mobile_panda"]
+    SUPPORTED_REWARD_MODES = ("dense", "normalized_dense", "sparse", "none")
+
+    def __init__(self, *args, cabinets: list[CabinetSpec] | None = None, robot_uids="decoup_floating_gripper",
+                 open_extent: float = 0.9, reconfiguration_freq=None, num_envs: int = 1,
+                 camera: dict | None = None, **kwargs):
+        if not cabinets:
+            from decoup.sim.catalog import load_catalog
+
+            cat = load_catalog("default")
+            cabinets = [cat.specs[i] for i in cat.splits[0]["train"]]
+        self.cabinet_specs = list(cabinets)
+        self.open_extent = open_extent
+        self.camera_cfg = dict(width=64, height=64, fov_deg=60.0, shader="minimal") | (camera or {})
+        if reconfiguration_freq is None:
+            reconfiguration_freq = 1 if num_envs == 1 else 0  # CPU: a new cabinet every episode
+        super().__init__(*args, robot_uids=robot_uids, reconfiguration_freq=reconfiguration_freq,
+                         num_envs=num_envs, **kwargs)
+
+    # ---- configuration -----------------------------------------------------------------------------
+    @property
+    def _default_sim_config(self):
+        return SimConfig(spacing=6, sim_freq=100, control_freq=20)
+
+    @property
+    def _default_sensor_configs(self):
+        return []
+
+    @property
+    def _default_human_render_camera_configs(self):
+        pose = sapien_utils.look_at(eye=[-2.0, -1.4, 1.8], target=[-0.2, 0.0, 0.5])
+        return CameraConfig("render_camera", pose=pose, width=384, height=384, fov=1.0, near=0.01, far=20)
+
+    # ---- scene ------------------------------------------------------------------------------------
+    def _load_agent(self, options: dict):
+        if self.robot_uids == "decoup_floating_gripper":
+            super()._load_agent(options, fg.DecoupFloatingGripper.root_pose())
+        else:
+            super()._load_agent(options, sapien.Pose(p=[-1.7, 0, 0]))
+
+    def _load_scene(self, options: dict):
+        self.ground = build_ground(self.scene)
+        self.ground.set_collision_group_bit(group=2, bit_idx=CABINET_COLLISION_BIT, bit=1)
+        rng = self._batched_episode_rng
+        which = rng.randint(0, len(self.cabinet_specs))
+        target_draw = rng.randint(0, 2**31)
+        friction = rng.uniform(*FRICTION_RANGE, size=(6,))
+        damping = rng.uniform(*DAMPING_RANGE, size=(6,))
+        self._cabinets: list[Articulation] = []
+        self.episode_specs: list[CabinetSpec] = []
+        self.target_index: list[int] = []
+        target_links, handle_links = [], []
+        grasp_center, grasp_half, grasp_axis, travel = [], [], [], []
+        for i in range(self.num_envs):
+            spec = self.cabinet_specs[int(which[i])]
+            art = build_cabinet(self.scene, spec, name=f"cabinet-{i}", scene_idxs=[i])
+            self.remove_from_state_dict_registry(art)
+            for link in art.links:  # no self-collision, no collision with the ground (ManiSkill's convention)
+                link.set_collision_group_bit(group=2, bit_idx=CABINET_COLLISION_BIT, bit=1)
+            for j, joint in enumerate(art.active_joints):
+                joint.set_friction(float(friction[i, j % 6]))
+                joint.set_drive_properties(stiffness=0.0, damping=float(damping[i, j % 6]))
+            k = int(target_draw[i]) % len(spec.drawers)
+            self._cabinets.append(art)
+            self.episode_specs.append(spec)
+            self.target_index.append(k)
+            target_links.append(art.links_map[f"drawer_{k}"])
+            handle_links.append(art.links_map[f"handle_{k}"])
+            h = spec.drawers[k].handle
+            # The handle link is fixed to the drawer at (-front thickness, y, z): express its grasp box in the
+            # drawer link's frame (same orientation), so one merged link serves every quantity.
+            grasp_center.append([-FRONT_THICKNESS + h.grasp_center[0], h.y, h.z])
+            grasp_half.append(h.grasp_half)
+            grasp_axis.append(h.grasp_axis == "z")
+            travel.append(spec.drawers[k].travel)
+        self.cabinet = Articulation.merge(self._cabinets, name="cabinet")
+        self.add_to_state_dict_registry(self.cabinet)
+        self.target_link = Link.merge(target_links, name="target_link")
+        self.handle_links = handle_links  # per env, for segmentation masks
+        dev = self.device
+        self.grasp_center = torch.tensor(grasp_center, dtype=torch.float32, device=dev)
+        self.grasp_half = torch.tensor(grasp_half, dtype=torch.float32, device=dev)
+        self.travel = torch.tensor(travel, dtype=torch.float32, device=dev)
+        self.target_qpos = self.travel * self.open_extent
+        # ManiSkill1's two grasp frames in the handle link frame: columns (hand x, y, z) = (flat x fwd, flat, fwd)
+        # with fwd = +x (into the cabinet) and flat = the axis the fingers close along, +-.
+        fwd = torch.tensor([1.0, 0.0, 0.0], device=dev).expand(self.num_envs, 3)
+        flat = torch.where(torch.tensor(grasp_axis, device=dev)[:, None], torch.tensor([0.0, 0.0, 1.0], device=dev),
+                           torch.tensor([0.0, 1.0, 0.0], device=dev))
+        self.grasp_rot = torch.stack([
+            torch.stack([torch.cross(s * flat, fwd, dim=1), s * flat, fwd], dim=2) for s in (1.0, -1.0)
+        ], dim=1)  # [b, 2, 3, 3]
+
+    # ---- episodes ---------------------------------------------------------------------------------
+    def sample_base_pose(self, b: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """ManiSkill1's robot placement: base xy [b, 2] and yaw [b]."""
+        dist = torch.rand(b) * 0.2 + 1.6
+        theta = (torch.rand(b) * 0.2 + 0.9) * torch.pi
+        yaw = theta - torch.pi + (torch.rand(b) * 0.1 - 0.05) * torch.pi
+        return torch.stack([torch.cos(theta) * dist, torch.sin(theta) * dist], dim=1), yaw
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        with torch.device(self.device):
+            b = len(env_idx)
+            self.cabinet.set_pose(Pose.create_from_pq(p=torch.zeros((b, 3))))
+            qlimits = self.cabinet.get_qlimits()
+            self.cabinet.set_qpos(qlimits[env_idx, :, 0])
+            self.cabinet.set_qvel(torch.zeros_like(qlimits[env_idx, :, 0]))
+            xy, yaw = self.sample_base_pose(b)
+            self.base_xy, self.base_yaw = xy, yaw
+            if self.robot_uids == "decoup_floating_gripper":
+                self._place_floating_gripper(env_idx, xy, yaw)
+            else:
+                self.agent.reset_to_base_pose(env_idx, xy, yaw)
+
+    def _place_floating_gripper(self, env_idx, xy, yaw):
+        b = len(env_idx)
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        zeros, ones = torch.zeros(b), torch.ones(b)
+        Rz = torch.stack([torch.stack([c, -s, zeros], 1), torch.stack([s, c, zeros], 1),
+                          torch.stack([zeros, zeros, ones], 1)], 1)
+        rest = torch.as_tensor(HAND_REST_IN_BASE, dtype=torch.float32)
+        p = torch.cat([xy, torch.zeros(b, 1)], 1) + (Rz @ rest)
+        R = Rz @ torch.as_tensor(fg.ROOT_ROT, dtype=torch.float32)
+        qpos = fg.DecoupFloatingGripper.qpos_for_pose(p, R)
+        qpos[:, :3] += (torch.rand(b, 3) * 2 - 1) * START_NOISE_POS
+        qpos[:, 3:] += (torch.rand(b, 3) * 2 - 1) * START_NOISE_ROT
+        full = torch.cat([qpos, torch.full((b, 2), 0.04)], 1)
+        self.agent.robot.set_qpos(full)
+        self.agent.robot.set_qvel(torch.zeros_like(full))
+        self.agent.robot.set_pose(fg.DecoupFloatingGripper.root_pose())
+
+    # ---- task quantities ----------------------------------------------------------------------------
+    def handle_pose(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """World position [b, 3] of the handle's grasp box centre and its rotation [b, 3, 3] (the drawer's)."""
+        m = self.target_link.pose.to_transformation_matrix()
+        R = m[:, :3, :3]
+        return m[:, :3, 3] + (R @ self.grasp_center[..., None])[..., 0], R
+
+    def joint_axis(self) -> torch.Tensor:
+        """World direction [b, 3] in which the target drawer opens."""
+        return self.target_link.joint.get_global_pose().to_transformation_matrix()[:, :3, 0]
+
+    def hand_pose(self) -> tuple[torch.Tensor, torch.Tensor]:
+        m = self.agent.hand.pose.to_transformation_matrix()
+        return m[:, :3, 3], m[:, :3, :3]
+
+    def evaluate(self) -> dict:
+        qpos = self.target_link.joint.qpos.reshape(-1)
+        qvel = self.target_link.joint.qvel.reshape(-1)
+        open_enough = qpos >= self.target_qpos
+        static = (self.target_link.linear_velocity.norm(dim=1) <= 0.1) & (
+            self.target_link.angular_velocity.norm(dim=1) <= 1.0)
+        # Finger points in the handle's grasp-box frame.
+        handle_p, handle_R = self.handle_pose()
+        pts = self.agent.finger_points()  # [b, 2, 10, 3]
+        local = torch.einsum("bji,bfnj->bfni", handle_R, pts - handle_p[:, None, None, :])
+        b = local.shape[0]
+        outside = (-box_signed_distance(local.reshape(b, 20, 3), self.grasp_half)).clamp(min=0).reshape(b, 2, 10)
+        dist_ee_to_handle = outside.min(dim=-1).values  # [b, 2]: each finger's distance to the handle
+        mid = local.mean(dim=1)  # [b, 10, 3] midpoints between the fingers
+        dist_ee_mid_to_handle = box_signed_distance(mid, self.grasp_half).max(dim=-1).values
+        close = (dist_ee_to_handle.max(dim=1).values <= 0.01) & (dist_ee_mid_to_handle > 0)
+        stage = close.long() + (close & open_enough).long() + (close & open_enough & static).long()
+        return dict(success=open_enough & static, open_enough=open_enough, static=static, qpos=qpos, qvel=qvel,
+                    opening_frac=qpos / self.travel, dist_ee_to_handle=dist_ee_to_handle,
+                    dist_ee_mid_to_handle=dist_ee_mid_to_handle, ee_close_to_handle=close, stage=stage,
+                    handle_pos=handle_p)
+
+    # ---- observations -------------------------------------------------------------------------------
+    def state_parts(self) -> dict[str, torch.Tensor]:
+        handle_p, handle_R = self.handle_pose()
+        axis = self.joint_axis()
+        qpos = self.target_link.joint.qpos.reshape(-1, 1)
+        to_open = (self.travel[:, None] - qpos) * axis
+        link = self.target_link.pose.raw_pose
+        hq = link[:, 3:]
+        parts = dict(
+            cab_pose=self.cabinet.pose.raw_pose,
+            link_pose=link,
+            link_open_pose=torch.cat([link[:, :3] + to_open, link[:, 3:]], 1),
+            handle_pose=torch.cat([handle_p, hq], 1),
+            handle_open_pose=torch.cat([handle_p + to_open, hq], 1),
+            travel=self.travel[:, None],
+            opening=qpos,
+        )
+        parts.update(self.agent.state_parts())
+        return parts
+
+    def _get_obs_agent(self):
+        return dict()
+
+    def _get_obs_extra(self, info: dict):
+        return dict(state=LAYOUT.pack(self.state_parts()))
+
+    # ---- reward -------------------------------------------------------------------------------------
+    def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        _, hand_R = self.hand_pose()
+        _, handle_R = self.handle_pose()
+        targets = handle_R[:, None] @ self.grasp_rot  # [b, 2, 3, 3]
+        angle = torch.minimum(_rot_angle(hand_R, targets[:, 0]), _rot_angle(hand_R, targets[:, 1]))
+        gripper_angle_err = angle / torch.pi / torch.pi  # ManiSkill1: angle_distance() / pi, itself angle / pi
+        close, open_enough, static = info["ee_close_to_handle"], info["open_enough"], info["static"]
+
+        reward = (-3.0 * gripper_angle_err - 2.0 * info["dist_ee_to_handle"].mean(dim=1)
+                  + _nc(info["dist_ee_mid_to_handle"], -0.01, 4e-3) - 1.0 - (DIST_COEF + VEL_COEF))
+        vel_reward = _nc(info["qvel"], -0.1, 0.5) * VEL_COEF
+        dist_reward = _nc(info["qpos"], 0.0, self.target_qpos) * DIST_COEF
+        link_vel_pen = -(self.target_link.linear_velocity.norm(dim=1)
+                         + 0.5 * self.target_link.angular_velocity.norm(dim=1))
+        reward = reward + torch.where(close, dist_reward + torch.where(open_enough, link_vel_pen, vel_reward), 0.0)
+        stage_reward = (-(5.0 + VEL_COEF + DIST_COEF) + 0.5 * close + (VEL_COEF + 2.0) * (close & open_enough)
+                        + 1.0 * (close & open_enough & static))
+        return reward + stage_reward
+
+    def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return (self.compute_dense_reward(obs, action, info) - DENSE_MIN) / (DENSE_MAX - DENSE_MIN)

@@ -1,0 +1,32 @@
+"""Make the drawer task from a decoup config (the one place that maps config keys to env arguments)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from decoup.sim.vulkan_probe import render_device_for
+
+ROBOT_UIDS = {"floating_gripper": "decoup_floating_gripper", "mobile_panda": "decoup_mobile_panda"}
+
+
+def register() -> None:
+    """Import the modules whose decorators register the agents and the task."""
+    import decoup.sim.drawer_env  # noqa: F401
+    import decoup.sim.floating_gripper  # noqa: F401
+
+
+def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", cabinets=None, render_mode=None,
+             num_envs: int | None = None, **kwargs):
+    from decoup.sim import catalog
+    from decoup.sim.drawer_env import ENV_ID
+
+    register()
+    specs = cabinets if cabinets is not None else catalog.select(cfg.cabinets)
+    cam = cfg.robot.camera
+    return gym.make(
+        ENV_ID, cabinets=specs, robot_uids=ROBOT_UIDS[agent], obs_mode=obs_mode,
+        reward_mode=cfg.sim.reward_mode, control_mode="pd_joint_vel", render_mode=render_mode,
+        num_envs=num_envs or cfg.sim.num_envs, sim_backend=cfg.sim.backend,
+        render_backend=render_device_for(cfg.sim.render_backend), open_extent=cfg.sim.open_extent,
+        max_episode_steps=cfg.sim.max_episode_steps,
+        camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader), **kwargs)

@@ -1,0 +1,116 @@
+"""The paper's disembodied manipulator: ManiSkill's floating Panda gripper with velocity-controlled virtual joints.
+
+Action (8, normalized to [-1, 1]): velocity targets of the 3 prismatic + 3 revolute virtual joints (scaled to
+`MAX_LIN_VEL` m/s and `MAX_ANG_VEL` rad/s), then the two finger position targets (scaled to [-0.01, 0.04] m).
+
+The articulation's root sits at the world origin, rotated by `ROOT_ROT` so that zero virtual joints put the hand
+in the robot's forward "rest" orientation (approach along world +x, fingers opening along world z). Episodes thus
+start near zero Euler angles, far from the gimbal lock of the x-y-z revolute chain, and the virtual joint
+positions are a fixed rotation of world coordinates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sapien
+import torch
+
+from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVelControllerConfig
+from mani_skill.agents.registration import register_agent
+from mani_skill.agents.robots.floating_panda_gripper import FloatingPandaGripper
+
+MAX_LIN_VEL = 0.5  # m/s
+MAX_ANG_VEL = 1.0  # rad/s
+FINGER_LIMITS = (-0.01, 0.04)  # m; below zero squeezes thin handles
+
+# Columns: hand x, y, z in world. Hand z (approach) = world x, hand y (finger axis) = world z.
+ROOT_ROT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+# Finger pad inner surface sample points, in each finger link's frame (ManiSkill1's ee coords: 10 per finger).
+FINGER_PAD_POINTS = np.stack([np.zeros(10), np.zeros(10), np.linspace(0.036, 0.054, 10)], axis=1)
+
+
+def rot_to_quat_wxyz(R: np.ndarray) -> list[float]:
+    from transforms3d.quaternions import mat2quat
+
+    return [float(x) for x in mat2quat(R)]
+
+
+@register_agent()
+class DecoupFloatingGripper(FloatingPandaGripper):
+    uid = "decoup_floating_gripper"
+
+    @property
+    def _controller_configs(self):
+        root = PDJointVelControllerConfig(
+            self.root_joint_names,
+            lower=[-MAX_LIN_VEL] * 3 + [-MAX_ANG_VEL] * 3,
+            upper=[MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3,
+            damping=1e3, force_limit=200, normalize_action=True)
+        fingers = PDJointPosControllerConfig(
+            self.gripper_joint_names, lower=FINGER_LIMITS[0], upper=FINGER_LIMITS[1],
+            stiffness=self.gripper_stiffness, damping=self.gripper_damping, force_limit=self.gripper_force_limit,
+            normalize_action=True)
+        return dict(pd_joint_vel=dict(root=root, gripper=fingers))
+
+    def _after_init(self):
+        super()._after_init()
+        self.hand = self.robot.links_map["panda_hand"]
+
+    def finger_points(self) -> torch.Tensor:
+        """[b, 2, 10, 3] world positions of points on both finger pads' inner surfaces."""
+        pts = torch.as_tensor(FINGER_PAD_POINTS, dtype=torch.float32, device=self.device)
+        out = []
+        for link in (self.finger1_link, self.finger2_link):
+            m = link.pose.to_transformation_matrix()  # [b, 4, 4]
+            out.append(pts @ m[:, :3, :3].transpose(1, 2) + m[:, None, :3, 3])
+        return torch.stack(out, dim=1)
+
+    def state_parts(self) -> dict[str, torch.Tensor]:
+        """s_ee of the state layout: virtual joints, finger world positions and velocities."""
+        qpos, qvel = self.robot.get_qpos(), self.robot.get_qvel()
+        return dict(vq_pos=qpos[:, :6], vq_vel=qvel[:, :6],
+                    finger_pos=torch.cat([self.finger1_link.pose.p, self.finger2_link.pose.p], 1),
+                    finger_vel=torch.cat([self.finger1_link.linear_velocity, self.finger2_link.linear_velocity], 1))
+
+    @staticmethod
+    def qpos_for_pose(p_world: torch.Tensor, R_world: torch.Tensor) -> torch.Tensor:
+        """Virtual joint positions [b, 6] that put the hand at world pose (p [b,3], R [b,3,3])."""
+        R0 = torch.as_tensor(ROOT_ROT, dtype=p_world.dtype, device=p_world.device)
+        p = p_world @ R0  # R0^T p, batched
+        R = R0.T @ R_world  # = Rx(a) Ry(b) Rz(c)
+        b = torch.asin(R[:, 0, 2].clamp(-1, 1))
+        a = torch.atan2(-R[:, 1, 2], R[:, 2, 2])
+        c = torch.atan2(-R[:, 0, 1], R[:, 0, 0])
+        return torch.cat([p, torch.stack([a, b, c], dim=1)], dim=1)
+
+    @staticmethod
+    def joint_velocity_for_twist(qpos: torch.Tensor, v_world: torch.Tensor, w_world: torch.Tensor) -> torch.Tensor:
+        """Virtual joint velocities [b, 6] that move the hand origin at v_world and rotate it at w_world.
+
+        Prismatic joints act along the root axes; the revolute chain Rx(a) Ry(b) Rz(c) has angular velocity
+        a' e_x + b' Rx(a) e_y + c' Rx(a) Ry(b) e_z in the root frame, which is inverted here (singular only
+        at b = +-pi/2, a quarter turn from the rest orientation).
+        """
+        R0 = torch.as_tensor(ROOT_ROT, dtype=v_world.dtype, device=v_world.device)
+        v_r, w_r = v_world @ R0, w_world @ R0
+        a, b = qpos[:, 3], qpos[:, 4]
+        ca, sa, cb, sb = torch.cos(a), torch.sin(a), torch.cos(b), torch.sin(b)
+        zeros, ones = torch.zeros_like(a), torch.ones_like(a)
+        ex = torch.stack([ones, zeros, zeros], 1)
+        ey = torch.stack([zeros, ca, sa], 1)  # Rx(a) e_y
+        ez = torch.stack([sb, -sa * cb, ca * cb], 1)  # Rx(a) Ry(b) e_z
+        J = torch.stack([ex, ey, ez], dim=2)
+        rates = torch.linalg.solve(J, w_r[..., None])[..., 0]
+        return torch.cat([v_r, rates], 1)
+
+    @staticmethod
+    def normalize_action(joint_vel: torch.Tensor, finger: torch.Tensor) -> torch.Tensor:
+        """The env action [b, 8] for joint velocities [b, 6] (clipped to the limits) and finger targets [b, 1|2]."""
+        scale = torch.tensor([MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3, dtype=joint_vel.dtype, device=joint_vel.device)
+        lo, hi = FINGER_LIMITS
+        f = (2 * (finger - lo) / (hi - lo) - 1).expand(joint_vel.shape[0], 2)
+        return torch.cat([(joint_vel / scale).clamp(-1, 1), f.clamp(-1, 1)], 1)
+
+    @staticmethod
+    def root_pose() -> sapien.Pose:
+        return sapien.Pose(p=[0, 0, 0], q=rot_to_quat_wxyz(ROOT_ROT))
