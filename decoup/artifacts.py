@@ -33,7 +33,7 @@ TMP_PREFIX = ".tmp-"
 
 # Which command makes an artifact of each stage: named in "not found" errors. Stages add themselves here.
 PRODUCERS: dict[str, str] = {
-    "cabinets": "decoup cabinets preview",
+    "cabinet-preview": "decoup cabinets preview",
     "oracle": "decoup oracle",
 }
 

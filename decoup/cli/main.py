@@ -145,7 +145,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    # Overrides may sit between flags (`decoup oracle preset=smoke --split test seed=3`): argparse hands the later
+    # ones back as unknown; keep those that look like key=value, refuse the rest.
+    args, extra = parser.parse_known_args(argv)
+    unknown = [x for x in extra if x.startswith("-") or "=" not in x]
+    if unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    if extra:
+        args.overrides = [*getattr(args, "overrides", []), *extra]
     if not getattr(args, "run", None):
         parser.print_help()
         return 0 if args.command is None else 2

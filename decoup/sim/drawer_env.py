@@ -35,15 +35,14 @@ from mani_skill.utils.structs.types import SimConfig
 
 from decoup.sim import floating_gripper as fg
 from decoup.sim.cabinets import FRONT_THICKNESS, CabinetSpec, build_cabinet
-from decoup.sim.state import LAYOUT
+from decoup.sim.mobile_panda import HAND_REST_IN_BASE, ROBOT_COLLISION_BIT
+from decoup.sim.state import LAYOUTS
 
 ENV_ID = "DecoupDrawer-v1"
 MAX_EPISODE_STEPS = 200
 CABINET_COLLISION_BIT = 29
 FRICTION_RANGE = (0.05, 0.15)
 DAMPING_RANGE = (5.0, 20.0)
-# Where the mobile Panda's hand rests in its base frame (rest arm pose); the floating gripper starts there.
-HAND_REST_IN_BASE = np.array([0.62, 0.0, 0.78])
 START_NOISE_POS, START_NOISE_ROT = 0.02, 0.05
 # ManiSkill1's coefficients.
 VEL_COEF, DIST_COEF = 1.5, 0.5
@@ -116,9 +115,15 @@ class DecoupDrawerEnv(BaseEnv):
     def _load_scene(self, options: dict):
         self.ground = build_ground(self.scene)
         self.ground.set_collision_group_bit(group=2, bit_idx=CABINET_COLLISION_BIT, bit=1)
+        self.ground.set_collision_group_bit(group=2, bit_idx=ROBOT_COLLISION_BIT, bit=1)
         rng = self._batched_episode_rng
         which = rng.randint(0, len(self.cabinet_specs))
         target_draw = rng.randint(0, 2**31)
+        # reset(options=dict(cabinet_index=i, target_drawer=k)) pins the episode (evaluation sweeps).
+        if options.get("cabinet_index") is not None:
+            which = np.broadcast_to(np.asarray(options["cabinet_index"]), (self.num_envs,))
+        if options.get("target_drawer") is not None:
+            target_draw = np.broadcast_to(np.asarray(options["target_drawer"]), (self.num_envs,))
         friction = rng.uniform(*FRICTION_RANGE, size=(6,))
         damping = rng.uniform(*DAMPING_RANGE, size=(6,))
         self._cabinets: list[Articulation] = []
@@ -266,7 +271,7 @@ class DecoupDrawerEnv(BaseEnv):
         return dict()
 
     def _get_obs_extra(self, info: dict):
-        return dict(state=LAYOUT.pack(self.state_parts()))
+        return dict(state=LAYOUTS[self.robot_uids].pack(self.state_parts()))
 
     # ---- reward -------------------------------------------------------------------------------------
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):

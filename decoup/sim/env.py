@@ -13,6 +13,7 @@ def register() -> None:
     """Import the modules whose decorators register the agents and the task."""
     import decoup.sim.drawer_env  # noqa: F401
     import decoup.sim.floating_gripper  # noqa: F401
+    import decoup.sim.mobile_panda  # noqa: F401
 
 
 def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", cabinets=None, render_mode=None,

@@ -78,9 +78,9 @@ class Oracle:
         return FG.normalize_action(jv, finger)
 
 
-def run_episode(env, oracle: Oracle, seed: int | None = None) -> dict:
+def run_episode(env, oracle: Oracle, seed: int | None = None, options: dict | None = None) -> dict:
     """One oracle episode; returns success, length, return and the per-step stage and reward traces."""
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options=options)
     oracle.reset()
     rewards, stages = [], []
     success, length = False, 0

@@ -63,11 +63,23 @@ class StateLayout:
         return [{"name": n, "start": s.start, "stop": s.stop} for n, s in self.slices.items()]
 
 
+OBJECT_FIELDS = (("cab_pose", 7), ("link_pose", 7), ("link_open_pose", 7), ("handle_pose", 7),
+                 ("handle_open_pose", 7), ("travel", 1), ("opening", 1))
+STATIC = ("cab_pose", "link_open_pose", "handle_open_pose", "travel")
+DYNAMIC = ("link_pose", "handle_pose", "opening")
+
 LAYOUT = StateLayout(
     version="decoup-state-v1",
-    fields=(("cab_pose", 7), ("link_pose", 7), ("link_open_pose", 7), ("handle_pose", 7), ("handle_open_pose", 7),
-            ("travel", 1), ("opening", 1),
-            ("vq_pos", 6), ("vq_vel", 6), ("finger_pos", 6), ("finger_vel", 6)),
-    static=("cab_pose", "link_open_pose", "handle_open_pose", "travel"),
-    dynamic=("link_pose", "handle_pose", "opening"),
+    fields=OBJECT_FIELDS + (("vq_pos", 6), ("vq_vel", 6), ("finger_pos", 6), ("finger_vel", 6)),
+    static=STATIC, dynamic=DYNAMIC,
 )
+
+# The mobile Panda acting directly (the SAC-robot baseline): s_o, then the robot's 13 joint positions and
+# velocities instead of the virtual joints.
+ROBOT_LAYOUT = StateLayout(
+    version="decoup-robot-state-v1",
+    fields=OBJECT_FIELDS + (("robot_qpos", 13), ("robot_qvel", 13), ("finger_pos", 6), ("finger_vel", 6)),
+    static=STATIC, dynamic=DYNAMIC,
+)
+
+LAYOUTS = {"decoup_floating_gripper": LAYOUT, "decoup_mobile_panda": ROBOT_LAYOUT}

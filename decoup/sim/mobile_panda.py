@@ -1,0 +1,160 @@
+"""The paper's 13-DoF robot: a Panda arm on a mobile base (base x, y, yaw, lift; 7 arm joints; 2 fingers), from
+ManiSkill's shipped `mobile_panda_single_arm.urdf`, with three body-mounted RGB-D cameras (ManiSkill1 style).
+
+The shipped URDF points its Panda visual meshes at `.dae` files that are not shipped; `corrected_urdf()` writes
+a copy (once, into the cache) whose mesh references are absolute paths to the shipped `.glb`/`.stl` files.
+
+Action (13, normalized to [-1, 1]): velocity targets of base x, y (world, m/s), yaw (rad/s), lift (m/s) and the
+7 arm joints (rad/s), scaled to the configured limits; then the two finger position targets.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import sapien
+import torch
+
+from mani_skill import PACKAGE_ASSET_DIR
+from mani_skill.agents.base_agent import BaseAgent
+from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVelControllerConfig
+from mani_skill.agents.registration import register_agent
+from mani_skill.sensors.camera import CameraConfig
+
+
+from decoup.sim.floating_gripper import FINGER_LIMITS, FINGER_PAD_POINTS
+
+SHIPPED_URDF = Path(PACKAGE_ASSET_DIR) / "robots" / "panda" / "mobile_panda_single_arm.urdf"
+BASE_JOINTS = ["root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint", "linear_actuator_height"]
+ARM_JOINTS = [f"right_panda_joint{i}" for i in range(1, 8)]
+FINGER_JOINTS = ["right_panda_finger_joint1", "right_panda_finger_joint2"]
+ROBOT_COLLISION_BIT = 30  # shared with the ground only: the robot does not touch the floor, but does the cabinet
+
+# Rest configuration: lift, then arm. The hand points forward (base +x) with the fingers opening vertically, the
+# same orientation as the floating gripper's rest (decoup.sim.floating_gripper.ROOT_ROT). Found by IK on this
+# URDF; tests/test_sim_agents.py checks it against the floating gripper's start pose.
+REST_LIFT = 0.654
+REST_ARM = [1.051, -1.033, -1.59, -2.129, 1.91, 2.851, 0.901]
+HAND_REST_IN_BASE = (0.5, -0.3, 0.7)  # where the rest configuration puts the hand, in the base frame
+
+# Three cameras on the mobile base, 1.5 m high, looking forward and down, yawed -40 / 0 / +40 degrees.
+CAMERA_HEIGHT, CAMERA_PITCH, CAMERA_YAWS = 1.5, 0.45, (-0.7, 0.0, 0.7)
+
+
+def cache_dir() -> Path:
+    root = Path(os.environ.get("DECOUP_CACHE", Path.home() / ".cache" / "decoup"))
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def corrected_urdf_text(text: str, base: Path) -> str:
+    """Absolute mesh paths; `.dae` visuals replaced by the shipped `.glb` of the same name."""
+    def fix(m: re.Match) -> str:
+        path = base / m.group(1)
+        if path.suffix == ".dae" and path.with_suffix(".glb").exists():
+            path = path.with_suffix(".glb")
+        return f'filename="{path}"'
+
+    return re.sub(r'filename="([^"]+)"', fix, text)
+
+
+def corrected_urdf() -> Path:
+    text = corrected_urdf_text(SHIPPED_URDF.read_text(), SHIPPED_URDF.parent)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    out = cache_dir() / f"mobile_panda_single_arm.{digest}.urdf"
+    if not out.exists():
+        tmp = out.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    return out
+
+
+@register_agent()
+class DecoupMobilePanda(BaseAgent):
+    uid = "decoup_mobile_panda"
+    urdf_path = str(corrected_urdf())
+    urdf_config = dict(
+        _materials=dict(gripper=dict(static_friction=2.0, dynamic_friction=2.0, restitution=0.0)),
+        link=dict(right_panda_leftfinger=dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1),
+                  right_panda_rightfinger=dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1)),
+    )
+    # Set by the task before loading (ManiSkill builds agents itself): joint velocity limits and camera setup.
+    base_vel_limit = (1.0, 1.0, 1.5, 0.5)
+    arm_vel_limit = np.pi
+    camera = dict(width=64, height=64, fov_deg=60.0, shader="minimal")
+    ee_link_name = "right_panda_hand_tcp"
+
+    @property
+    def _controller_configs(self):
+        base = PDJointVelControllerConfig(BASE_JOINTS, lower=[-v for v in self.base_vel_limit],
+                                          upper=list(self.base_vel_limit), damping=2e4, force_limit=1e5,
+                                          normalize_action=True)
+        arm = PDJointVelControllerConfig(ARM_JOINTS, lower=-self.arm_vel_limit, upper=self.arm_vel_limit,
+                                         damping=500.0, force_limit=200.0, normalize_action=True)
+        fingers = PDJointPosControllerConfig(FINGER_JOINTS, lower=FINGER_LIMITS[0], upper=FINGER_LIMITS[1],
+                                             stiffness=1e3, damping=1e2, force_limit=100, normalize_action=True)
+        return dict(pd_joint_vel=dict(base=base, arm=arm, gripper=fingers))
+
+    @property
+    def _sensor_configs(self):
+        c = self.camera
+        cams = []
+        for i, yaw in enumerate(CAMERA_YAWS):
+            q = (sapien.Pose(q=_quat_z(yaw)) * sapien.Pose(q=_quat_y(CAMERA_PITCH))).q
+            cams.append(CameraConfig(
+                uid=f"body_camera_{i}", pose=sapien.Pose(p=[-0.1, 0.0, CAMERA_HEIGHT], q=q), width=c["width"],
+                height=c["height"], fov=np.deg2rad(c["fov_deg"]), near=0.05, far=5.0,
+                mount=self.robot.links_map["mobile_base"], shader_pack=c["shader"]))
+        return cams
+
+    def _after_init(self):
+        lm = self.robot.links_map
+        self.hand = lm["right_panda_hand"]
+        self.tcp = lm[self.ee_link_name]
+        self.finger1_link = lm["right_panda_leftfinger"]
+        self.finger2_link = lm["right_panda_rightfinger"]
+        for link in self.robot.links:
+            link.set_collision_group_bit(group=2, bit_idx=ROBOT_COLLISION_BIT, bit=1)
+
+    def finger_points(self) -> torch.Tensor:
+        pts = torch.as_tensor(FINGER_PAD_POINTS, dtype=torch.float32, device=self.device)
+        out = []
+        for link in (self.finger1_link, self.finger2_link):
+            m = link.pose.to_transformation_matrix()
+            out.append(pts @ m[:, :3, :3].transpose(1, 2) + m[:, None, :3, 3])
+        return torch.stack(out, dim=1)
+
+    def state_parts(self) -> dict[str, torch.Tensor]:
+        return dict(robot_qpos=self.robot.get_qpos(), robot_qvel=self.robot.get_qvel(),
+                    finger_pos=torch.cat([self.finger1_link.pose.p, self.finger2_link.pose.p], 1),
+                    finger_vel=torch.cat([self.finger1_link.linear_velocity, self.finger2_link.linear_velocity], 1))
+
+    def rest_qpos(self, xy: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+        b = xy.shape[0]
+        arm = torch.tensor([REST_LIFT, *REST_ARM], dtype=torch.float32).expand(b, 8)
+        fingers = torch.full((b, 2), 0.04)
+        return torch.cat([xy, yaw[:, None], arm, fingers], 1)
+
+    def reset_to_base_pose(self, env_idx, xy: torch.Tensor, yaw: torch.Tensor) -> None:
+        q = self.rest_qpos(xy, yaw)
+        self.robot.set_qpos(q)
+        self.robot.set_qvel(torch.zeros_like(q))
+        self.robot.set_pose(sapien.Pose())
+
+    def camera_link_ids(self) -> list[int]:
+        return [int(link.per_scene_id[0]) for link in self.robot.links]
+
+
+def _quat_z(a: float) -> list[float]:
+    return [float(np.cos(a / 2)), 0.0, 0.0, float(np.sin(a / 2))]
+
+
+def _quat_y(a: float) -> list[float]:
+    return [float(np.cos(a / 2)), 0.0, float(np.sin(a / 2)), 0.0]
+
+
+

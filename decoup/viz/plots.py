@@ -1,0 +1,39 @@
+"""Figures for people: matplotlib with the Agg backend (no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+STAGE_COLORS = ["#9e9e9e", "#1f77b4", "#ff7f0e", "#2ca02c"]
+STAGE_NAMES = ["reach", "handle between fingers", "open >= 90%", "open and static"]
+
+
+def reward_by_stage(episodes: list[dict], path: Path, max_lines: int = 12) -> None:
+    """Reward along oracle paths, coloured by task stage, and the per-stage reward distribution."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [2, 1]})
+    for ep in episodes[:max_lines]:
+        r, s = np.asarray(ep["rewards"]), np.asarray(ep["stages"])
+        ax.plot(r, color="0.85", lw=0.8, zorder=1)
+        for k in range(4):
+            m = s == k
+            ax.scatter(np.nonzero(m)[0], r[m], s=5, color=STAGE_COLORS[k], zorder=2)
+    ax.set_xlabel("step")
+    ax.set_ylabel("reward")
+    ax.set_title(f"reward along {min(len(episodes), max_lines)} oracle episodes")
+    data = [[r for ep in episodes for r, s in zip(ep["rewards"], ep["stages"]) if s == k] for k in range(4)]
+    keep = [k for k in range(4) if data[k]]
+    bx.boxplot([data[k] for k in keep], showfliers=False)
+    bx.set_xticks(range(1, len(keep) + 1), [STAGE_NAMES[k] for k in keep], rotation=20, ha="right", fontsize=8)
+    bx.set_title("reward per stage (all episodes)")
+    for k, name in enumerate(STAGE_NAMES):
+        ax.scatter([], [], color=STAGE_COLORS[k], label=name)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
