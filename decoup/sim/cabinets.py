@@ -60,6 +60,21 @@ class DrawerSpec:
 
 
 @dataclass
+class Target:
+    """What the task needs to know about one openable drawer, whatever the cabinet's source."""
+
+    link: str  # the drawer link's name
+    handle_link: str | None  # a separate handle link (segmentation); None when the handle is part of the drawer
+    grasp_center: list[float]  # grasp box in the drawer link's frame
+    grasp_half: list[float]
+    fwd: list[float]  # approach direction (into the cabinet), drawer link frame
+    flat: list[float]  # the axis the fingers close along, drawer link frame
+    q_lower: float  # closed
+    travel: float  # full travel (m)
+    family: str
+
+
+@dataclass
 class CabinetSpec:
     id: str
     width: float  # along y
@@ -87,6 +102,20 @@ class CabinetSpec:
     @property
     def handle_families(self) -> list[str]:
         return sorted({d.handle.family for d in self.drawers})
+
+    def targets(self) -> list[Target]:
+        out = []
+        for i, d in enumerate(self.drawers):
+            h = d.handle
+            # The handle link is fixed to the drawer at (-front thickness, y, z) with the same orientation.
+            out.append(Target(link=f"drawer_{i}", handle_link=f"handle_{i}",
+                              grasp_center=[-FRONT_THICKNESS + h.grasp_center[0], h.y, h.z], grasp_half=h.grasp_half,
+                              fwd=[1.0, 0.0, 0.0], flat=[0.0, 0.0, 1.0] if h.grasp_axis == "z" else [0.0, 1.0, 0.0],
+                              q_lower=0.0, travel=d.travel, family=h.family))
+        return out
+
+    def build(self, scene, name: str, scene_idxs=None):
+        return build_cabinet(scene, self, name, scene_idxs)
 
 
 # ---- the generator ---------------------------------------------------------------------------------------

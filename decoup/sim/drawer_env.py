@@ -34,7 +34,7 @@ from mani_skill.utils.structs import Articulation, Link, Pose
 from mani_skill.utils.structs.types import SimConfig
 
 from decoup.sim import floating_gripper as fg
-from decoup.sim.cabinets import FRONT_THICKNESS, CabinetSpec, build_cabinet
+from decoup.sim.cabinets import CabinetSpec
 from decoup.sim.mobile_panda import HAND_REST_IN_BASE, ROBOT_COLLISION_BIT
 from decoup.sim.state import LAYOUTS
 
@@ -77,7 +77,7 @@ class DecoupDrawerEnv(BaseEnv):
 
     def __init__(self, *args, cabinets: list[CabinetSpec] | None = None, robot_uids="decoup_floating_gripper",
                  open_extent: float = 0.9, reconfiguration_freq=None, num_envs: int = 1,
-                 camera: dict | None = None, **kwargs):
+                 camera: dict | None = None, robot_limits: dict | None = None, **kwargs):
         if not cabinets:
             from decoup.sim.catalog import load_catalog
 
@@ -86,6 +86,7 @@ class DecoupDrawerEnv(BaseEnv):
         self.cabinet_specs = list(cabinets)
         self.open_extent = open_extent
         self.camera_cfg = dict(width=64, height=64, fov_deg=60.0, shader="minimal") | (camera or {})
+        self.robot_limits = dict(base=(1.0, 1.0, 1.5, 0.5), arm=np.pi) | (robot_limits or {})
         if reconfiguration_freq is None:
             reconfiguration_freq = 1 if num_envs == 1 else 0  # CPU: a new cabinet every episode
         super().__init__(*args, robot_uids=robot_uids, reconfiguration_freq=reconfiguration_freq,
@@ -98,7 +99,7 @@ class DecoupDrawerEnv(BaseEnv):
 
     @property
     def _default_sensor_configs(self):
-        return []
+        return []  # the robot's body cameras come with the agent
 
     @property
     def _default_human_render_camera_configs(self):
@@ -110,7 +111,12 @@ class DecoupDrawerEnv(BaseEnv):
         if self.robot_uids == "decoup_floating_gripper":
             super()._load_agent(options, fg.DecoupFloatingGripper.root_pose())
         else:
-            super()._load_agent(options, sapien.Pose(p=[-1.7, 0, 0]))
+            from decoup.sim.mobile_panda import DecoupMobilePanda
+
+            DecoupMobilePanda.camera = dict(self.camera_cfg)
+            DecoupMobilePanda.base_vel_limit = tuple(self.robot_limits["base"])
+            DecoupMobilePanda.arm_vel_limit = float(self.robot_limits["arm"])
+            super()._load_agent(options, sapien.Pose())
 
     def _load_scene(self, options: dict):
         self.ground = build_ground(self.scene)
@@ -127,46 +133,40 @@ class DecoupDrawerEnv(BaseEnv):
         friction = rng.uniform(*FRICTION_RANGE, size=(6,))
         damping = rng.uniform(*DAMPING_RANGE, size=(6,))
         self._cabinets: list[Articulation] = []
-        self.episode_specs: list[CabinetSpec] = []
+        self.episode_specs = []
         self.target_index: list[int] = []
-        target_links, handle_links = [], []
-        grasp_center, grasp_half, grasp_axis, travel = [], [], [], []
+        self.episode_targets = []
+        target_links, self.handle_links = [], []
         for i in range(self.num_envs):
             spec = self.cabinet_specs[int(which[i])]
-            art = build_cabinet(self.scene, spec, name=f"cabinet-{i}", scene_idxs=[i])
+            art = spec.build(self.scene, name=f"cabinet-{i}", scene_idxs=[i])
             self.remove_from_state_dict_registry(art)
             for link in art.links:  # no self-collision, no collision with the ground (ManiSkill's convention)
                 link.set_collision_group_bit(group=2, bit_idx=CABINET_COLLISION_BIT, bit=1)
             for j, joint in enumerate(art.active_joints):
                 joint.set_friction(float(friction[i, j % 6]))
                 joint.set_drive_properties(stiffness=0.0, damping=float(damping[i, j % 6]))
-            k = int(target_draw[i]) % len(spec.drawers)
+            targets = spec.targets()
+            k = int(target_draw[i]) % len(targets)
+            tgt = targets[k]
             self._cabinets.append(art)
             self.episode_specs.append(spec)
             self.target_index.append(k)
-            target_links.append(art.links_map[f"drawer_{k}"])
-            handle_links.append(art.links_map[f"handle_{k}"])
-            h = spec.drawers[k].handle
-            # The handle link is fixed to the drawer at (-front thickness, y, z): express its grasp box in the
-            # drawer link's frame (same orientation), so one merged link serves every quantity.
-            grasp_center.append([-FRONT_THICKNESS + h.grasp_center[0], h.y, h.z])
-            grasp_half.append(h.grasp_half)
-            grasp_axis.append(h.grasp_axis == "z")
-            travel.append(spec.drawers[k].travel)
+            self.episode_targets.append(tgt)
+            target_links.append(art.links_map[tgt.link])
+            self.handle_links.append(art.links_map[tgt.handle_link or tgt.link])  # for segmentation masks
         self.cabinet = Articulation.merge(self._cabinets, name="cabinet")
         self.add_to_state_dict_registry(self.cabinet)
         self.target_link = Link.merge(target_links, name="target_link")
-        self.handle_links = handle_links  # per env, for segmentation masks
-        dev = self.device
-        self.grasp_center = torch.tensor(grasp_center, dtype=torch.float32, device=dev)
-        self.grasp_half = torch.tensor(grasp_half, dtype=torch.float32, device=dev)
-        self.travel = torch.tensor(travel, dtype=torch.float32, device=dev)
-        self.target_qpos = self.travel * self.open_extent
-        # ManiSkill1's two grasp frames in the handle link frame: columns (hand x, y, z) = (flat x fwd, flat, fwd)
-        # with fwd = +x (into the cabinet) and flat = the axis the fingers close along, +-.
-        fwd = torch.tensor([1.0, 0.0, 0.0], device=dev).expand(self.num_envs, 3)
-        flat = torch.where(torch.tensor(grasp_axis, device=dev)[:, None], torch.tensor([0.0, 0.0, 1.0], device=dev),
-                           torch.tensor([0.0, 1.0, 0.0], device=dev))
+        ts = self.episode_targets
+        as_t = lambda rows: torch.tensor(rows, dtype=torch.float32, device=self.device)  # noqa: E731
+        self.grasp_center = as_t([t.grasp_center for t in ts])  # grasp box in the drawer link frame
+        self.grasp_half = as_t([t.grasp_half for t in ts])
+        self.travel = as_t([t.travel for t in ts])
+        self.q_lower = as_t([t.q_lower for t in ts])
+        # ManiSkill1's two grasp frames, in the drawer link frame: columns (hand x, y, z) = (flat x fwd, flat, fwd)
+        # with fwd the approach into the cabinet and flat the axis the fingers close along, +-.
+        fwd, flat = as_t([t.fwd for t in ts]), as_t([t.flat for t in ts])
         self.grasp_rot = torch.stack([
             torch.stack([torch.cross(s * flat, fwd, dim=1), s * flat, fwd], dim=2) for s in (1.0, -1.0)
         ], dim=1)  # [b, 2, 3, 3]
@@ -226,9 +226,9 @@ class DecoupDrawerEnv(BaseEnv):
         return m[:, :3, 3], m[:, :3, :3]
 
     def evaluate(self) -> dict:
-        qpos = self.target_link.joint.qpos.reshape(-1)
+        opening = self.target_link.joint.qpos.reshape(-1) - self.q_lower  # m, 0 = closed
         qvel = self.target_link.joint.qvel.reshape(-1)
-        open_enough = qpos >= self.target_qpos
+        open_enough = opening >= self.travel * self.open_extent
         static = (self.target_link.linear_velocity.norm(dim=1) <= 0.1) & (
             self.target_link.angular_velocity.norm(dim=1) <= 1.0)
         # Finger points in the handle's grasp-box frame.
@@ -242,8 +242,8 @@ class DecoupDrawerEnv(BaseEnv):
         dist_ee_mid_to_handle = box_signed_distance(mid, self.grasp_half).max(dim=-1).values
         close = (dist_ee_to_handle.max(dim=1).values <= 0.01) & (dist_ee_mid_to_handle > 0)
         stage = close.long() + (close & open_enough).long() + (close & open_enough & static).long()
-        return dict(success=open_enough & static, open_enough=open_enough, static=static, qpos=qpos, qvel=qvel,
-                    opening_frac=qpos / self.travel, dist_ee_to_handle=dist_ee_to_handle,
+        return dict(success=open_enough & static, open_enough=open_enough, static=static, opening=opening, qvel=qvel,
+                    opening_frac=opening / self.travel, dist_ee_to_handle=dist_ee_to_handle,
                     dist_ee_mid_to_handle=dist_ee_mid_to_handle, ee_close_to_handle=close, stage=stage,
                     handle_pos=handle_p)
 
@@ -251,7 +251,7 @@ class DecoupDrawerEnv(BaseEnv):
     def state_parts(self) -> dict[str, torch.Tensor]:
         handle_p, handle_R = self.handle_pose()
         axis = self.joint_axis()
-        qpos = self.target_link.joint.qpos.reshape(-1, 1)
+        qpos = self.target_link.joint.qpos.reshape(-1, 1) - self.q_lower[:, None]
         to_open = (self.travel[:, None] - qpos) * axis
         link = self.target_link.pose.raw_pose
         hq = link[:, 3:]
@@ -266,6 +266,30 @@ class DecoupDrawerEnv(BaseEnv):
         )
         parts.update(self.agent.state_parts())
         return parts
+
+    def get_obs(self, info: dict | None = None, unflattened: bool = False):
+        obs = super().get_obs(info, unflattened)
+        if self.obs_mode == "pointcloud":
+            obs["pointcloud"] = self.sample_pointcloud(obs["pointcloud"])
+        return obs
+
+    def sample_pointcloud(self, pcd: dict) -> dict:
+        from decoup.sim.pointcloud import fuse_and_sample
+
+        # Deterministic per (episode seed, step): the same episode gives the same clouds.
+        gen = torch.Generator(device=self.device)
+        gen.manual_seed(int(self._episode_seed[0]) * 1000 + int(self.elapsed_steps[0]))
+        return fuse_and_sample(pcd, self.seg_ids["handle"], self.seg_ids["drawer"], self.seg_ids["robot"],
+                               self.seg_ids["ground"], gen)
+
+    def _after_reconfigure(self, options):
+        dev = self.device
+        self.seg_ids = dict(
+            handle=torch.tensor([int(h.per_scene_id[0]) for h in self.handle_links], device=dev),
+            drawer=self.target_link.per_scene_id.to(dev),
+            robot=torch.tensor(sorted({int(i) for link in self.agent.robot.links for i in link.per_scene_id}),
+                               device=dev),
+            ground=torch.tensor([int(i) for i in self.ground.per_scene_id], device=dev))
 
     def _get_obs_agent(self):
         return dict()
@@ -285,7 +309,7 @@ class DecoupDrawerEnv(BaseEnv):
         reward = (-3.0 * gripper_angle_err - 2.0 * info["dist_ee_to_handle"].mean(dim=1)
                   + _nc(info["dist_ee_mid_to_handle"], -0.01, 4e-3) - 1.0 - (DIST_COEF + VEL_COEF))
         vel_reward = _nc(info["qvel"], -0.1, 0.5) * VEL_COEF
-        dist_reward = _nc(info["qpos"], 0.0, self.target_qpos) * DIST_COEF
+        dist_reward = _nc(info["opening"], 0.0, self.travel * self.open_extent) * DIST_COEF
         link_vel_pen = -(self.target_link.linear_velocity.norm(dim=1)
                          + 0.5 * self.target_link.angular_velocity.norm(dim=1))
         reward = reward + torch.where(close, dist_reward + torch.where(open_enough, link_vel_pen, vel_reward), 0.0)

@@ -30,4 +30,5 @@ def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", c
         num_envs=num_envs or cfg.sim.num_envs, sim_backend=cfg.sim.backend,
         render_backend=render_device_for(cfg.sim.render_backend), open_extent=cfg.sim.open_extent,
         max_episode_steps=cfg.sim.max_episode_steps,
-        camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader), **kwargs)
+        camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader),
+        robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit), **kwargs)

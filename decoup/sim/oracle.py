@@ -58,7 +58,7 @@ class Oracle:
         ph = torch.where((ph == 1) & at_handle, 2, ph)
         self.timer = torch.where(ph == 2, self.timer + 1, torch.zeros_like(self.timer))
         ph = torch.where((ph == 2) & (self.timer > 6), 3, ph)
-        far_enough = info["qpos"] >= e.target_qpos + 0.04 * e.travel
+        far_enough = info["opening"] >= (e.open_extent + 0.04) * e.travel
         ph = torch.where((ph == 3) & far_enough, 4, ph)
         self.phase = ph
 
