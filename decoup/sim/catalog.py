@@ -123,7 +123,7 @@ def print_list(cfg) -> int:
         table.add_row(s.id, f"{s.width:.2f} x {s.depth:.2f} x {s.height:.2f}", str(len(s.drawers)),
                       f"{s.rows}x{s.cols}", ",".join(s.handle_families), f"{min(travels):.2f}-{max(travels):.2f}",
                       "yes" if not problems(s) else "NO")
-    Console().print(table)
+    Console(width=max(120, Console().width)).print(table)
     return 0
 
 

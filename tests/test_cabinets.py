@@ -1,0 +1,89 @@
+"""Procedural cabinets: determinism and validity over many seeds, the committed catalog, splits, errors."""
+
+import json
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from decoup import config
+from decoup.errors import UserError
+from decoup.sim import cabinets as cab
+from decoup.sim import catalog
+from tests.conftest import assert_user_error, run_cli
+
+
+@settings(max_examples=300, deadline=None)
+@given(index=st.integers(0, 100_000), family_seed=st.integers(0, 1000))
+def test_generator_is_deterministic_and_valid(index, family_seed):
+    cid = cab.cabinet_id(index, family_seed)
+    spec = cab.generate(cid)
+    assert cab.generate(cid) == spec
+    assert cab.problems(spec) == []
+    assert 1 <= len(spec.drawers) <= 6
+    assert cab.CabinetSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
+    for t in spec.targets():
+        # where the fingers close, the handle is narrower than the Panda's 8 cm opening
+        closing = 2 * (t.grasp_half[2] if t.flat[2] else t.grasp_half[1])
+        assert 0.008 <= closing < 0.08
+
+
+def test_families_cover_all_handle_kinds_and_drawer_counts():
+    specs = [cab.generate(cab.cabinet_id(i, 7)) for i in range(200)]
+    assert {f for s in specs for f in s.handle_families} == set(cab.HANDLE_FAMILIES)
+    assert {len(s.drawers) for s in specs} >= {1, 2, 3, 4, 6}
+    assert len({(s.width, s.depth, s.height) for s in specs}) == 200
+
+
+def test_committed_catalog_matches_the_generator():
+    committed = json.loads((catalog.CATALOG_DIR / "default.json").read_text())
+    regenerated = catalog.catalog_to_json(catalog.make_family(25, 0, 15))
+    assert committed == json.loads(json.dumps(regenerated)), "run: python -m decoup.sim.catalog"
+
+
+def _cab_cfg(*overrides):
+    return config.load(list(overrides)).cabinets
+
+
+def test_fixed_split_is_15_train_10_test_with_every_family_on_both_sides():
+    cat = catalog.load_catalog("default")
+    split = cat.splits[0]
+    assert len(split["train"]) == 15 and len(split["test"]) == 10
+    assert set(split["train"]).isdisjoint(split["test"])
+    assert set(split["train"]) | set(split["test"]) == set(cat.specs)
+    for side in ("train", "test"):
+        assert {f for c in split[side] for f in cat.specs[c].handle_families} == set(cab.HANDLE_FAMILIES)
+
+
+def test_split_selection():
+    train = [s.id for s in catalog.select(_cab_cfg())]
+    assert len(train) == 15
+    assert [s.id for s in catalog.select(_cab_cfg("cabinets.train_size=5"))] == train[:5]
+    assert len(catalog.select(_cab_cfg("cabinets.split=test"))) == 10
+    assert len(catalog.select(_cab_cfg("cabinets.split=all"))) == 25
+    others = [[s.id for s in catalog.select(_cab_cfg(f"cabinets.split_id={k}"))] for k in (1, 2, 3)]
+    assert all(o != train for o in others) and len({tuple(o) for o in others}) == 3
+    gen = catalog.select(_cab_cfg("cabinets.catalog=generated", "cabinets.n=200", "cabinets.split=all"))
+    assert len(gen) == 200 and gen[0].id == "proc-0000"
+    assert [s.id for s in catalog.select(_cab_cfg("cabinets.ids=[proc-0003,proc-0011]"))] == ["proc-0003", "proc-0011"]
+
+
+def test_bad_ids_and_catalogs_are_user_errors(tmp_path, monkeypatch):
+    with pytest.raises(UserError, match="proc-9999"):
+        catalog.select(_cab_cfg("cabinets.ids=[proc-9999]"))
+    with pytest.raises(UserError, match="unknown cabinet id 'drawer-1'"):
+        cab.parse_id("drawer-1")
+    with pytest.raises(UserError, match="no cabinet catalog 'nope'"):
+        catalog.select(_cab_cfg("cabinets.catalog=nope"))
+    (tmp_path / "default.json").write_text("{broken")
+    monkeypatch.setattr(catalog, "CATALOG_DIR", tmp_path)
+    with pytest.raises(UserError, match="corrupted cabinet catalog"):
+        catalog.load_catalog("default")
+
+
+def test_cabinets_list_cli():
+    proc = run_cli("cabinets", "list", "--split", "test")
+    assert proc.returncode == 0, proc.stderr
+    test_ids = catalog.load_catalog("default").splits[0]["test"]
+    assert all(i in proc.stdout for i in test_ids)
+    assert_user_error(run_cli("cabinets", "list", "cabinets.ids=[proc-9999]"), "proc-9999")
