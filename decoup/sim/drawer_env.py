@@ -231,7 +231,7 @@ class DecoupDrawerEnv(BaseEnv):
         open_enough = opening >= self.travel * self.open_extent
         static = (self.target_link.linear_velocity.norm(dim=1) <= 0.1) & (
             self.target_link.angular_velocity.norm(dim=1) <= 1.0)
-        # Finger points in the handle's grasp-box frame.
+        # Finger points in the handle's grasp-box frame. Poses computed here are reused by obs and reward.
         handle_p, handle_R = self.handle_pose()
         pts = self.agent.finger_points()  # [b, 2, 10, 3]
         local = torch.einsum("bji,bfnj->bfni", handle_R, pts - handle_p[:, None, None, :])
@@ -245,11 +245,11 @@ class DecoupDrawerEnv(BaseEnv):
         return dict(success=open_enough & static, open_enough=open_enough, static=static, opening=opening, qvel=qvel,
                     opening_frac=opening / self.travel, dist_ee_to_handle=dist_ee_to_handle,
                     dist_ee_mid_to_handle=dist_ee_mid_to_handle, ee_close_to_handle=close, stage=stage,
-                    handle_pos=handle_p)
+                    handle_pos=handle_p, handle_rot=handle_R)
 
     # ---- observations -------------------------------------------------------------------------------
-    def state_parts(self) -> dict[str, torch.Tensor]:
-        handle_p, handle_R = self.handle_pose()
+    def state_parts(self, info: dict | None = None) -> dict[str, torch.Tensor]:
+        handle_p = info["handle_pos"] if info is not None else self.handle_pose()[0]
         axis = self.joint_axis()
         qpos = self.target_link.joint.qpos.reshape(-1, 1) - self.q_lower[:, None]
         to_open = (self.travel[:, None] - qpos) * axis
@@ -295,12 +295,12 @@ class DecoupDrawerEnv(BaseEnv):
         return dict()
 
     def _get_obs_extra(self, info: dict):
-        return dict(state=LAYOUTS[self.robot_uids].pack(self.state_parts()))
+        return dict(state=LAYOUTS[self.robot_uids].pack(self.state_parts(info)))
 
     # ---- reward -------------------------------------------------------------------------------------
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
-        _, hand_R = self.hand_pose()
-        _, handle_R = self.handle_pose()
+        hand_R = self.agent.hand.pose.to_transformation_matrix()[:, :3, :3]
+        handle_R = info["handle_rot"]
         targets = handle_R[:, None] @ self.grasp_rot  # [b, 2, 3, 3]
         angle = torch.minimum(_rot_angle(hand_R, targets[:, 0]), _rot_angle(hand_R, targets[:, 1]))
         gripper_angle_err = angle / torch.pi / torch.pi  # ManiSkill1: angle_distance() / pi, itself angle / pi

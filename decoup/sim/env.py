@@ -24,11 +24,11 @@ def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", c
     register()
     specs = cabinets if cabinets is not None else catalog.select(cfg.cabinets)
     cam = cfg.robot.camera
-    return gym.make(
-        ENV_ID, cabinets=specs, robot_uids=ROBOT_UIDS[agent], obs_mode=obs_mode,
-        reward_mode=cfg.sim.reward_mode, control_mode="pd_joint_vel", render_mode=render_mode,
-        num_envs=num_envs or cfg.sim.num_envs, sim_backend=cfg.sim.backend,
-        render_backend=render_device_for(cfg.sim.render_backend), open_extent=cfg.sim.open_extent,
-        max_episode_steps=cfg.sim.max_episode_steps,
+    args = dict(
+        cabinets=specs, robot_uids=ROBOT_UIDS[agent], obs_mode=obs_mode, reward_mode=cfg.sim.reward_mode,
+        control_mode="pd_joint_vel", render_mode=render_mode, num_envs=num_envs or cfg.sim.num_envs,
+        sim_backend=cfg.sim.backend, render_backend=render_device_for(cfg.sim.render_backend),
+        open_extent=cfg.sim.open_extent, max_episode_steps=cfg.sim.max_episode_steps,
         camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader),
-        robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit), **kwargs)
+        robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit))
+    return gym.make(ENV_ID, **(args | kwargs))

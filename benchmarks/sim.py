@@ -1,0 +1,81 @@
+"""Env steps/s of DecoupDrawer-v1 on this machine, for {floating_gripper, mobile_panda} x {state, pointcloud},
+plus physics alone (obs_mode=none, no reward) and state with a rendered frame every step.
+
+    .venv/bin/python benchmarks/sim.py [--steps 400] [--camera 64] [key=value ...]
+
+Prints a Markdown table (paste into BENCHMARKS.md with the command). Random actions; episodes reset when they
+end (resets included in the time, as in training).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import torch
+
+from decoup import config
+from decoup.sim.env import make_env
+
+CASES = [
+    ("floating_gripper", "none", "physics only (no obs, no reward)"),
+    ("floating_gripper", "state", "state obs + dense reward"),
+    ("floating_gripper", "state+render", "state + one 384x384 render per step"),
+    ("floating_gripper", "pointcloud", "n/a: the gripper has no cameras"),
+    ("mobile_panda", "none", "physics only (no obs, no reward)"),
+    ("mobile_panda", "state", "state obs + dense reward"),
+    ("mobile_panda", "pointcloud", "3 body cameras -> 1200 points"),
+]
+
+
+def measure(cfg, agent: str, mode: str, steps: int) -> dict:
+    render = mode == "state+render"
+    obs_mode = "state" if render else mode
+    kwargs = dict(reward_mode="none") if mode == "none" else {}
+    env = make_env(cfg, agent=agent, obs_mode=obs_mode, render_mode="rgb_array" if render else None, **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(10):
+        env.step(env.action_space.sample())
+    resets = 0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if render:
+            env.render()
+        if bool(term.any() or trunc.any()):
+            env.reset()
+            resets += 1
+    dt = time.perf_counter() - t0
+    env.close()
+    return dict(agent=agent, mode=mode, steps=steps, seconds=round(dt, 2), steps_per_s=round(steps / dt, 1),
+                resets=resets)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--camera", type=int, default=64, help="body camera width = height")
+    ap.add_argument("overrides", nargs="*")
+    args = ap.parse_args()
+    cfg = config.load([f"robot.camera.width={args.camera}", f"robot.camera.height={args.camera}", *args.overrides])
+    rows = []
+    for agent, mode, what in CASES:
+        if agent == "floating_gripper" and mode == "pointcloud":
+            continue
+        r = measure(cfg, agent, mode, args.steps if mode != "pointcloud" else max(args.steps // 8, 20))
+        r["what"] = what
+        rows.append(r)
+        print(json.dumps(r), flush=True)
+    print(f"\nmachine: {platform.node()} {platform.processor() or platform.machine()}, torch threads "
+          f"{torch.get_num_threads()}, camera {args.camera}x{args.camera} ({cfg.robot.camera.shader} shader)\n")
+    print("| agent | observation | steps/s | ms/step | steps timed |")
+    print("|---|---|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['agent']} | {r['what']} | {r['steps_per_s']} | {1000 / r['steps_per_s']:.1f} | {r['steps']} |")
+
+
+if __name__ == "__main__":
+    main()
