@@ -35,6 +35,7 @@ TMP_PREFIX = ".tmp-"
 PRODUCERS: dict[str, str] = {
     "cabinet-preview": "decoup cabinets preview",
     "oracle": "decoup oracle",
+    "policy": "decoup train-rl",
 }
 
 

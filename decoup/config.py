@@ -70,6 +70,31 @@ class OracleConfig:
 
 
 @dataclass
+class RLConfig:
+    """SAC on the floating gripper (agent=mobile_panda: the SAC-robot baseline)."""
+
+    agent: str = "floating_gripper"  # floating_gripper | mobile_panda
+    total_steps: int = 50_000  # env steps, summed over workers
+    warmup_steps: int = 5_000  # uniformly random actions before learning starts
+    frames_per_batch: int = 100  # env steps collected between update phases
+    utd: float = 0.5  # gradient updates per env step
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    buffer_memmap: bool = False  # keep the replay buffer in memory-mapped files (large buffers)
+    checkpoint_buffer: bool = True  # save the replay buffer with each checkpoint (exact resume)
+    hidden: list[int] = field(default_factory=lambda: [256, 256, 256])
+    lr: float = 3e-4
+    gamma: float = 0.97
+    tau: float = 0.005
+    alpha_init: float = 0.2
+    reward_shift: float = -1.0  # added to the normalized dense reward: <= 0, so success ending an episode is never worse
+    workers: int = 2  # CPU simulation processes
+    eval_every: int = 10_000
+    eval_episodes: int = 10
+    checkpoint_every: int = 10_000
+
+
+@dataclass
 class Config:
     preset_name: str = "quick"
     outputs_dir: str = "outputs"
@@ -80,6 +105,8 @@ class Config:
     sim: SimConfig = field(default_factory=SimConfig)
     preview: PreviewConfig = field(default_factory=PreviewConfig)
     oracle: OracleConfig = field(default_factory=OracleConfig)
+    rl: RLConfig = field(default_factory=RLConfig)
+    resume: bool = False  # continue the last checkpoint of a run with the same configuration
 
 
 CHOICES = {
@@ -93,9 +120,12 @@ CHOICES = {
     "sim.render_backend": ("auto", "cpu", "gpu"),
     "sim.reward_mode": ("dense", "normalized_dense", "sparse"),
     "device": ("auto", "cpu", "cuda"),
+    "rl.agent": ("floating_gripper", "mobile_panda"),
 }
 POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_envs", "sim.max_episode_steps",
-            "preview.cols", "preview.size", "oracle.episodes_per_cabinet")
+            "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
+            "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
+            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init")
 
 
 def _register_schema() -> None:
@@ -173,6 +203,12 @@ def validate(cfg: DictConfig) -> None:
     if cfg.cabinets.source == "partnet" and not cfg.cabinets.root:
         raise UserError("cabinets.source=partnet needs cabinets.root",
                         "pass cabinets.root=PATH (the folder holding dataset/<id>/mobility.urdf)")
+    if cfg.rl.warmup_steps < 0 or cfg.rl.utd < 0:
+        raise UserError("bad value for 'rl.warmup_steps' or 'rl.utd': must be >= 0", "e.g. rl.warmup_steps=1000 rl.utd=0.5")
+    if not cfg.rl.hidden or min(cfg.rl.hidden) <= 0:
+        raise UserError(f"bad value for 'rl.hidden': {list(cfg.rl.hidden)}", "give layer widths, e.g. rl.hidden=[256,256]")
+    if cfg.rl.gamma >= 1:
+        raise UserError(f"bad value for 'rl.gamma': {cfg.rl.gamma}", "use a discount in (0, 1)")
     if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:
         raise UserError(f"bad value for 'robot.base_vel_limit': {list(cfg.robot.base_vel_limit)}",
                         "give 4 positive limits: x, y (m/s), yaw (rad/s), lift (m/s)")

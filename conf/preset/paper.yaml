@@ -5,3 +5,10 @@ robot:
   camera: {width: 128, height: 128}
 preview: {cols: 5, size: 256, shader: default}
 oracle: {episodes_per_cabinet: 12}
+rl:
+  total_steps: 3000000
+  warmup_steps: 10000
+  utd: 1.0
+  eval_every: 100000
+  eval_episodes: 30
+  checkpoint_every: 50000

@@ -5,3 +5,10 @@ robot:
   camera: {width: 64, height: 64}
 preview: {cols: 5, size: 192, shader: default}
 oracle: {episodes_per_cabinet: 4}
+rl:
+  total_steps: 50000
+  warmup_steps: 5000
+  utd: 0.5
+  eval_every: 10000
+  eval_episodes: 10
+  checkpoint_every: 5000

@@ -5,3 +5,14 @@ robot:
   camera: {width: 32, height: 32}
 preview: {cols: 3, size: 64, shader: minimal}
 oracle: {episodes_per_cabinet: 1}
+rl:
+  total_steps: 300
+  warmup_steps: 100
+  frames_per_batch: 50
+  utd: 0.5
+  batch_size: 32
+  hidden: [32, 32]
+  workers: 2
+  eval_every: 150
+  eval_episodes: 1
+  checkpoint_every: 100

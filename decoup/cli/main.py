@@ -105,6 +105,20 @@ def cmd_oracle(args):
     return oracle.run(_load(args))
 
 
+def cmd_train_rl(args):
+    from decoup.stages import train_rl
+
+    return train_rl.run(_load(args))
+
+
+TRAIN_RL_FLAGS: list[Flag] = [
+    ("--total-steps", "rl.total_steps", "env steps to train for"),
+    ("--agent", "rl.agent", "floating_gripper (the paper's skill) | mobile_panda (the SAC-robot baseline)"),
+    ("--device", "device", "auto | cpu | cuda"),
+    ("--resume", "resume", "true: continue the last checkpoint of this configuration"),
+]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="decoup",
@@ -140,6 +154,12 @@ def build_parser() -> argparse.ArgumentParser:
                  "along the joint axis) for oracle.episodes_per_cabinet seeded episodes per cabinet; report "
                  "success rate, episode length and the reward per stage. Writes an 'oracle' artifact.",
                  COMMON_FLAGS + CABINET_FLAGS, cmd_oracle)
+    _add_command(sub, "train-rl", "train the floating gripper with SAC (TorchRL) from ground-truth state",
+                 "Soft actor-critic (TorchRL: SACLoss, SoftUpdate, replay buffer, collector) on DecoupDrawer-v1 "
+                 "over the training cabinets. Evaluates the deterministic policy every rl.eval_every steps, "
+                 "checkpoints every rl.checkpoint_every steps (resume=true continues a killed run), and publishes "
+                 "a 'policy' artifact with weights, metrics.csv and learning_curve.png.",
+                 COMMON_FLAGS + CABINET_FLAGS[:3] + TRAIN_RL_FLAGS, cmd_train_rl)
     return parser
 
 

@@ -37,3 +37,23 @@ def reward_by_stage(episodes: list[dict], path: Path, max_lines: int = 12) -> No
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def learning_curve(rows: list[dict], path: Path, title: str = "") -> None:
+    """Evaluation success and return, and training success, against env steps."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.8))
+    if rows:
+        x = [r["env_steps"] for r in rows]
+        ax.plot(x, [r["eval_success"] for r in rows], "o-", label="eval (deterministic)")
+        ax.plot(x, [r["train_success"] for r in rows], "s--", alpha=0.7, label="training episodes (last 50)")
+        bx.plot(x, [r["eval_return"] for r in rows], "o-", label="eval return")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("success rate")
+    ax.legend(fontsize=8)
+    bx.set_xlabel("env steps")
+    bx.set_ylabel("return")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,64 @@
+"""Atomic, resumable checkpoints for long runs.
+
+    <root>/ckpt-<step>/state.pt (+ any folders the caller writes, e.g. the replay buffer)
+    <root>/LATEST          the name of the newest complete checkpoint
+
+A checkpoint is written to a temporary folder, renamed into place, and only then named by LATEST (replaced
+atomically), so a kill at any moment leaves the previous checkpoint in charge. Older checkpoints are deleted.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+from decoup.errors import UserError
+
+
+class Checkpointer:
+    def __init__(self, root: Path):
+        self.root = Path(root)
+
+    def latest(self) -> Path | None:
+        pointer = self.root / "LATEST"
+        if not pointer.is_file():
+            return None
+        path = self.root / pointer.read_text().strip()
+        return path if (path / "state.pt").is_file() else None
+
+    def save(self, step: int, state: dict, folders: dict[str, Callable[[Path], None]] | None = None) -> Path:
+        self.root.mkdir(parents=True, exist_ok=True)
+        name = f"ckpt-{step:012d}"
+        tmp = self.root / f".tmp-{name}"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        for sub, write in (folders or {}).items():
+            write(tmp / sub)
+        torch.save(state, tmp / "state.pt")
+        final = self.root / name
+        shutil.rmtree(final, ignore_errors=True)
+        os.rename(tmp, final)
+        pointer_tmp = self.root / "LATEST.tmp"
+        pointer_tmp.write_text(name)
+        os.replace(pointer_tmp, self.root / "LATEST")
+        for old in self.root.glob("ckpt-*"):
+            if old.name != name:
+                shutil.rmtree(old, ignore_errors=True)
+        return final
+
+    def load(self) -> tuple[dict, Path]:
+        path = self.latest()
+        if path is None:
+            raise UserError(f"no checkpoint under {self.root}", "start without resume=true")
+        try:
+            return torch.load(path / "state.pt", weights_only=False), path
+        except Exception as exc:  # noqa: BLE001 - a broken file is the user's to remove
+            raise UserError(f"corrupted checkpoint {path / 'state.pt'} ({type(exc).__name__})",
+                            f"delete {self.root} and start without resume=true") from None
+
+    def clear(self) -> None:
+        shutil.rmtree(self.root, ignore_errors=True)

@@ -1,0 +1,1 @@
+"""Reinforcement learning with TorchRL: the env adapter, SAC wiring, policy loading."""

@@ -1,0 +1,36 @@
+"""The policy artifact: load it by id, path or `latest`, check its state layout, act."""
+
+from __future__ import annotations
+
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from decoup.artifacts import ArtifactStore
+from decoup.rl.sac import make_actor
+
+KIND = "policy"
+SCHEMA_VERSION = 1
+
+
+class Policy:
+    def __init__(self, payload: dict, device="cpu"):
+        self.meta = {k: v for k, v in payload.items() if k != "actor"}
+        self.actor = make_actor(payload["obs_dim"], payload["act_dim"], payload["hidden"], device)
+        self.actor.load_state_dict(payload["actor"])
+        self.actor.eval()
+        self.device = device
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        from tensordict import TensorDict
+
+        td = TensorDict(observation=obs.to(self.device).float(), batch_size=obs.shape[:1])
+        kind = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+        with set_exploration_type(kind):
+            return self.actor(td)["action"]
+
+
+def load(store: ArtifactStore, ref: str = "latest", layout: str | None = None, device="cpu") -> Policy:
+    art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
+                        expect={"state_layout": layout} if layout else None)
+    return Policy(torch.load(art.file("policy.pt"), weights_only=False), device)

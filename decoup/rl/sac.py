@@ -1,0 +1,102 @@
+"""SAC factories in the shape of TorchRL's sota-implementations/sac/utils.py: env, model, loss, optimizers,
+replay buffer, collector. The loop lives in decoup/stages/train_rl.py.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import torch
+from tensordict.nn import InteractionType, TensorDictModule
+from tensordict.nn.distributions import NormalParamExtractor
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import EnvCreator, ParallelEnv, SerialEnv
+from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
+from torchrl.modules.distributions import TanhNormal
+from torchrl.objectives import SoftUpdate
+from torchrl.objectives.sac import SACLoss
+
+from decoup.rl.torchrl_env import DrawerEnv
+
+
+def torch_device(cfg) -> torch.device:
+    if cfg.device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(cfg.device)
+
+
+def _env_factory(cfg, cabinets, agent, reward_shift):
+    # Workers re-import decoup; the config travels as a plain container.
+    from omegaconf import OmegaConf
+
+    return DrawerEnv(OmegaConf.create(cfg), agent=agent, cabinets=cabinets, reward_shift=reward_shift)
+
+
+def make_train_env(cfg, cabinets):
+    """CPU: `rl.workers` processes with one ManiSkill env each. GPU backend: one batched env in this process."""
+    from omegaconf import OmegaConf
+
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    make = functools.partial(_env_factory, plain, cabinets, cfg.rl.agent, cfg.rl.reward_shift)
+    if cfg.sim.backend == "physx_cuda":
+        env = make()
+    elif cfg.rl.workers > 1:
+        env = ParallelEnv(cfg.rl.workers, EnvCreator(make), mp_start_method="spawn")
+    else:
+        env = SerialEnv(1, make)
+    env.set_seed(cfg.seed)
+    return env
+
+
+def make_eval_env(cfg, cabinets):
+    env = DrawerEnv(cfg, agent=cfg.rl.agent, cabinets=cabinets, reward_shift=cfg.rl.reward_shift, num_envs=1)
+    return env
+
+
+def make_actor(obs_dim: int, act_dim: int, hidden: list[int], device) -> ProbabilisticActor:
+    net = nn.Sequential(MLP(in_features=obs_dim, num_cells=list(hidden), out_features=2 * act_dim,
+                            activation_class=nn.ReLU, device=device),
+                        NormalParamExtractor(scale_mapping="biased_softplus_1.0", scale_lb=1e-4))
+    module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
+    low = -torch.ones(act_dim, device=device)
+    return ProbabilisticActor(module=module, in_keys=["loc", "scale"], out_keys=["action"],
+                              distribution_class=TanhNormal,
+                              distribution_kwargs={"low": low, "high": -low, "tanh_loc": False},
+                              default_interaction_type=InteractionType.RANDOM, return_log_prob=False)
+
+
+def make_qvalue(obs_dim: int, act_dim: int, hidden: list[int], device) -> ValueOperator:
+    net = MLP(in_features=obs_dim + act_dim, num_cells=list(hidden), out_features=1, activation_class=nn.ReLU,
+              device=device)
+    return ValueOperator(module=net, in_keys=["action", "observation"])
+
+
+def make_loss(cfg, actor, qvalue, act_dim: int):
+    loss = SACLoss(actor_network=actor, qvalue_network=qvalue, num_qvalue_nets=2, loss_function="l2",
+                   delay_actor=False, delay_qvalue=True, alpha_init=cfg.rl.alpha_init,
+                   target_entropy=-float(act_dim))  # the usual -|A|
+    loss.make_value_estimator(gamma=cfg.rl.gamma)
+    return loss, SoftUpdate(loss, tau=cfg.rl.tau)
+
+
+def make_optimizers(cfg, loss):
+    critic = list(loss.qvalue_network_params.flatten_keys().values())
+    actor = list(loss.actor_network_params.flatten_keys().values())
+    return dict(actor=torch.optim.Adam(actor, lr=cfg.rl.lr), critic=torch.optim.Adam(critic, lr=cfg.rl.lr),
+                alpha=torch.optim.Adam([loss.log_alpha], lr=cfg.rl.lr))
+
+
+def make_replay_buffer(cfg, scratch_dir=None) -> TensorDictReplayBuffer:
+    if cfg.rl.buffer_memmap:
+        storage = LazyMemmapStorage(cfg.rl.buffer_size, scratch_dir=scratch_dir)
+    else:
+        storage = LazyTensorStorage(cfg.rl.buffer_size)
+    return TensorDictReplayBuffer(storage=storage, batch_size=cfg.rl.batch_size)
+
+
+def make_collector(cfg, env, policy, total_frames: int, random_frames: int) -> Collector:
+    return Collector(env, policy, frames_per_batch=cfg.rl.frames_per_batch, total_frames=total_frames,
+                     init_random_frames=random_frames, device=torch_device(cfg), env_device="cpu"
+                     if cfg.sim.backend != "physx_cuda" else None)

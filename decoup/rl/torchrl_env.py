@@ -1,0 +1,79 @@
+"""A TorchRL `EnvBase` over `DecoupDrawer-v1` (TorchRL has no ManiSkill wrapper; ManiSkill speaks torch already).
+
+One adapter serves both backends: on the CPU it wraps a single-env ManiSkill instance (run several in a
+`ParallelEnv` so both cores simulate); on the GPU it wraps one batched env (`sim.backend=physx_cuda`,
+`sim.num_envs=N`) and resets only the environments that are done.
+
+Keys: observation (state vector), action, reward, done / terminated / truncated, success. Success terminates
+an episode (no bootstrapping); the 200-step limit truncates it (bootstrapping). The training reward is
+ManiSkill1's normalized dense reward shifted by `reward_shift` (default -1, so it is <= 0 and ending an episode
+early by succeeding is never worse than continuing).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+
+class DrawerEnv(EnvBase):
+    def __init__(self, cfg, agent: str = "floating_gripper", cabinets=None, reward_shift: float = -1.0,
+                 num_envs: int | None = None, device: str = "cpu"):
+        from decoup.sim.env import make_env
+
+        n = num_envs or cfg.sim.num_envs
+        super().__init__(batch_size=torch.Size([n]), device=device)
+        self._env = make_env(cfg, agent=agent, obs_mode="state", cabinets=cabinets, num_envs=n)
+        self.reward_shift = reward_shift
+        self._next_seed: int | None = None
+        obs_dim = self._env.unwrapped.single_observation_space.shape[-1]
+        act_dim = self._env.unwrapped.single_action_space.shape[-1]
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(n, obs_dim), dtype=torch.float32, device=device),
+            success=Categorical(2, shape=(n, 1), dtype=torch.bool, device=device), shape=(n,), device=device)
+        self.action_spec = Bounded(-1.0, 1.0, shape=(n, act_dim), dtype=torch.float32, device=device)
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=device)
+        self.done_spec = Composite(
+            done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=device),
+            terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=device),
+            truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=device), shape=(n,), device=device)
+
+    @property
+    def maniskill(self):
+        return self._env.unwrapped
+
+    def _obs_td(self, obs: torch.Tensor, success: torch.Tensor) -> TensorDict:
+        return TensorDict(observation=obs.to(self.device).float(), success=success.reshape(-1, 1).to(self.device),
+                          batch_size=self.batch_size, device=self.device)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = tensordict.get("_reset", None) if tensordict is not None else None
+        seed, self._next_seed = self._next_seed, None
+        if mask is not None and not bool(mask.all()) and self.batch_size[0] > 1:
+            idx = mask.reshape(-1).nonzero().reshape(-1)
+            obs, info = self._env.reset(seed=seed, options=dict(env_idx=idx))
+        else:
+            obs, info = self._env.reset(seed=seed)
+        n = self.batch_size[0]
+        zeros = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+        out = self._obs_td(obs, info["success"] if "success" in info else zeros)
+        out.update(dict(done=zeros.clone(), terminated=zeros.clone(), truncated=zeros.clone()))
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs, reward, terminated, truncated, info = self._env.step(tensordict.get("action"))
+        out = self._obs_td(obs, info["success"])
+        term = terminated.reshape(-1, 1).to(self.device)
+        trunc = truncated.reshape(-1, 1).to(self.device) & ~term
+        out.update(dict(reward=(reward.reshape(-1, 1).float() + self.reward_shift).to(self.device),
+                        terminated=term, truncated=trunc, done=term | trunc))
+        return out
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._next_seed = seed  # the next reset seeds ManiSkill; later resets follow from its RNG
+
+    def close(self, *, raise_if_closed: bool = True):
+        self._env.close()
+        super().close(raise_if_closed=raise_if_closed)

@@ -1,0 +1,231 @@
+"""`decoup train-rl`: TorchRL SAC teaches the floating gripper to open drawers from ground-truth state.
+
+Loop shape of TorchRL's sota-implementations/sac/sac.py: collect `rl.frames_per_batch` env steps, add them to
+the replay buffer, run the updates that bring the total to floor(utd * (env_steps - warmup)), evaluate and
+checkpoint on their cadences. Because the update count is a function of the env-step count, a run resumed from
+a checkpoint (`resume=true`) performs exactly the updates an uninterrupted run would: none twice, none lost.
+
+Work in progress lives in <outputs_dir>/train-rl/.work/<config-key>/ (checkpoints, log); the finished run is
+published as a `policy` artifact: policy.pt (actor weights and network config), metrics.csv,
+learning_curve.png, and the state layout it was trained on.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+
+from decoup import config
+from decoup.artifacts import ArtifactStore
+from decoup.checkpoint import Checkpointer
+from decoup.progress import progress
+from decoup.rl import evaluate, sac
+from decoup.rl.policy import KIND, SCHEMA_VERSION
+from decoup.sim import catalog
+from decoup.sim.state import LAYOUTS
+from decoup.viz.plots import learning_curve
+
+AGENT_UIDS = {"floating_gripper": "decoup_floating_gripper", "mobile_panda": "decoup_mobile_panda"}
+LOG_FIELDS = ["env_steps", "updates", "episodes", "wall_s", "train_success", "train_return", "eval_success",
+              "eval_return", "eval_length", "alpha", "loss_actor", "loss_qvalue", "env_steps_per_s", "updates_per_s"]
+
+
+def run_key(cfg) -> str:
+    """Runs with the same configuration share checkpoints, whatever their step budget or resume flag."""
+    d = config.to_dict(cfg)
+    d.pop("resume")
+    d["rl"].pop("total_steps")
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def updates_due(cfg, env_steps: int) -> int:
+    return int(cfg.rl.utd * max(0, env_steps - cfg.rl.warmup_steps))
+
+
+def _rng_state() -> dict:
+    return dict(torch=torch.get_rng_state(), numpy=np.random.get_state(), python=random.getstate())
+
+
+def _set_rng_state(s: dict) -> None:
+    torch.set_rng_state(s["torch"])
+    np.random.set_state(s["numpy"])
+    random.setstate(s["python"])
+
+
+class Trainer:
+    """Holds one SAC run: networks, optimizers, buffer, counters, log; knows how to save and restore itself."""
+
+    def __init__(self, cfg, specs, work: Path):
+        self.cfg = cfg
+        self.device = sac.torch_device(cfg)
+        self.specs = specs
+        self.ckpt = Checkpointer(work / "checkpoints")
+        self.eval_env = sac.make_eval_env(cfg, specs)
+        self.obs_dim = self.eval_env.observation_spec["observation"].shape[-1]
+        self.act_dim = self.eval_env.action_spec.shape[-1]
+        self.actor = sac.make_actor(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device)
+        qvalue = sac.make_qvalue(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device)
+        self.loss, self.target = sac.make_loss(cfg, self.actor, qvalue, self.act_dim)
+        self.optims = sac.make_optimizers(cfg, self.loss)
+        self.buffer = sac.make_replay_buffer(cfg, scratch_dir=work / "buffer-scratch")
+        self.counters = dict(env_steps=0, updates=0, episodes=0, wall_s=0.0)
+        self.rows: list[dict] = []
+        self.last_loss = dict(loss_actor=float("nan"), loss_qvalue=float("nan"))
+        self.recent_success: list[bool] = []
+        self.recent_return: list[float] = []
+
+    # ---- state ----------------------------------------------------------------------------------
+    def save(self) -> None:
+        folders = {"buffer": self.buffer.dumps} if self.cfg.rl.checkpoint_buffer and len(self.buffer) else {}
+        self.ckpt.save(self.counters["env_steps"], dict(
+            loss=self.loss.state_dict(), optim={k: o.state_dict() for k, o in self.optims.items()},
+            counters=dict(self.counters), rows=list(self.rows), rng=_rng_state(), key=run_key(self.cfg)), folders)
+
+    def restore(self) -> Path:
+        state, path = self.ckpt.load()
+        self.loss.load_state_dict(state["loss"])
+        for k, o in self.optims.items():
+            o.load_state_dict(state["optim"][k])
+        self.counters, self.rows = state["counters"], state["rows"]
+        _set_rng_state(state["rng"])
+        if (path / "buffer").exists():
+            self.buffer.loads(path / "buffer")
+        return path
+
+    # ---- one collector batch ----------------------------------------------------------------------
+    def track_episodes(self, data, ep_ret: torch.Tensor) -> None:
+        n_envs = ep_ret.shape[0]
+        reward = data["next", "reward"].reshape(n_envs, -1)
+        done = data["next", "done"].reshape(n_envs, -1)
+        success = data["next", "success"].reshape(n_envs, -1)
+        for t in range(reward.shape[1]):
+            ep_ret += reward[:, t]
+            for i in done[:, t].nonzero().reshape(-1).tolist():
+                self.recent_success.append(bool(success[i, t]))
+                self.recent_return.append(float(ep_ret[i]))
+                ep_ret[i] = 0
+                self.counters["episodes"] += 1
+
+    def update(self) -> None:
+        batch = self.buffer.sample().to(self.device)
+        out = self.loss(batch)
+        # One backward over the three losses (SACLoss detaches what each must not move), then step them all.
+        (out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"]).backward()
+        for o in self.optims.values():
+            o.step()
+            o.zero_grad(set_to_none=True)
+        self.target.step()
+        self.counters["updates"] += 1
+        self.last_loss = dict(loss_actor=float(out["loss_actor"].detach()),
+                              loss_qvalue=float(out["loss_qvalue"].detach()))
+
+    def evaluate(self, rates: dict) -> None:
+        eps = evaluate.run_episodes(self.eval_env, self.actor, self.cfg.rl.eval_episodes,
+                                    seed=10_000 + self.cfg.seed, max_steps=self.cfg.sim.max_episode_steps)
+        ev = evaluate.summarize(eps)
+        mean = lambda xs: float(np.mean(xs[-50:])) if xs else float("nan")  # noqa: E731
+        c = self.counters
+        self.rows.append(dict(
+            env_steps=c["env_steps"], updates=c["updates"], episodes=c["episodes"], wall_s=round(c["wall_s"], 1),
+            train_success=mean(self.recent_success), train_return=mean(self.recent_return),
+            eval_success=ev["success_rate"], eval_return=ev["mean_return"], eval_length=ev["mean_length"],
+            alpha=float(self.loss.log_alpha.exp()), **self.last_loss, **rates))
+
+    # ---- the loop ------------------------------------------------------------------------------
+    def train(self) -> None:
+        cfg, c = self.cfg, self.counters
+        remaining = cfg.rl.total_steps - c["env_steps"]
+        if remaining <= 0:
+            return
+        train_env = sac.make_train_env(cfg, self.specs)
+        n_envs = train_env.batch_size[0] if len(train_env.batch_size) else 1
+        collector = sac.make_collector(cfg, train_env, self.actor, total_frames=remaining,
+                                       random_frames=max(0, cfg.rl.warmup_steps - c["env_steps"]))
+        ep_ret = torch.zeros(n_envs)
+        t0, steps0, updates0, wall0 = time.time(), c["env_steps"], c["updates"], c["wall_s"]
+        try:
+            with progress("steps") as bar:
+                task = bar.add_task("train-rl", total=cfg.rl.total_steps, completed=c["env_steps"], status="")
+                for data in collector:
+                    self.track_episodes(data, ep_ret)
+                    flat = data.reshape(-1)
+                    self.buffer.extend(flat.cpu())
+                    prev = c["env_steps"]
+                    c["env_steps"] += flat.numel()
+                    for _ in range(updates_due(cfg, c["env_steps"]) - c["updates"]):
+                        self.update()
+                    collector.update_policy_weights_()
+                    elapsed = time.time() - t0
+                    c["wall_s"] = wall0 + elapsed
+                    crossed = lambda every: c["env_steps"] // every > prev // every  # noqa: E731
+                    finished = c["env_steps"] >= cfg.rl.total_steps
+                    if crossed(cfg.rl.eval_every) or finished:
+                        self.evaluate(dict(env_steps_per_s=round((c["env_steps"] - steps0) / max(elapsed, 1e-6), 1),
+                                           updates_per_s=round((c["updates"] - updates0) / max(elapsed, 1e-6), 1)))
+                    if crossed(cfg.rl.checkpoint_every) or finished:
+                        self.save()
+                    status = f"upd {c['updates']}" + (f" | eval success {self.rows[-1]['eval_success']:.2f}"
+                                                      if self.rows else "")
+                    bar.update(task, completed=c["env_steps"], status=status)
+                    if finished:
+                        break
+        finally:
+            collector.shutdown()  # also on errors: parallel env workers must not outlive the run
+
+    def publish(self, store: ArtifactStore, layout) -> str:
+        cfg, c = self.cfg, self.counters
+        final = self.rows[-1] if self.rows else {}
+        with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg)) as w:
+            torch.save(dict(actor=self.actor.state_dict(), obs_dim=self.obs_dim, act_dim=self.act_dim,
+                            hidden=list(cfg.rl.hidden), agent=cfg.rl.agent, state_layout=layout.version),
+                       w.dir / "policy.pt")
+            with open(w.dir / "metrics.csv", "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=LOG_FIELDS)
+                writer.writeheader()
+                writer.writerows(self.rows)
+            learning_curve(self.rows, w.dir / "learning_curve.png",
+                           title=f"SAC, {cfg.rl.agent}, {len(self.specs)} cabinets")
+            w.metrics.update(env_steps=c["env_steps"], updates=c["updates"], episodes=c["episodes"],
+                             wall_s=round(c["wall_s"], 1), cabinets=[s.id for s in self.specs],
+                             eval_success=final.get("eval_success"), eval_return=final.get("eval_return"),
+                             eval_length=final.get("eval_length"))
+            w.extra.update(state_layout=layout.version, agent=cfg.rl.agent, run_key=run_key(cfg))
+        return w.run_id
+
+
+def run(cfg) -> int:
+    console = Console(stderr=True)
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    random.seed(cfg.seed)
+    store = ArtifactStore(config.outputs_dir(cfg))
+    work = store.root / "train-rl" / ".work" / run_key(cfg)
+    trainer = Trainer(cfg, catalog.select(cfg.cabinets), work)
+    if cfg.resume and trainer.ckpt.latest() is not None:
+        path = trainer.restore()
+        console.print(f"resumed from {path.name}: {trainer.counters['env_steps']} env steps, "
+                      f"{trainer.counters['updates']} updates")
+    elif trainer.ckpt.latest() is not None:
+        console.print(f"starting over (an earlier run of this configuration is in {work}; resume=true continues it)")
+        trainer.ckpt.clear()
+    try:
+        trainer.train()
+    finally:
+        trainer.eval_env.close()
+    run_id = trainer.publish(store, LAYOUTS[AGENT_UIDS[cfg.rl.agent]])
+    final = trainer.rows[-1] if trainer.rows else {}
+    Console().print(f"policy: {store.root / KIND / run_id}  (env steps {trainer.counters['env_steps']}, updates "
+                    f"{trainer.counters['updates']}, eval success {final.get('eval_success', float('nan')):.2f})")
+    return 0
+
+
+def checkpoint_dir(cfg) -> Path:
+    return ArtifactStore(config.outputs_dir(cfg)).root / "train-rl" / ".work" / run_key(cfg) / "checkpoints"
