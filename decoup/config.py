@@ -88,7 +88,7 @@ class RLConfig:
     tau: float = 0.005
     alpha_init: float = 0.2
     reward_shift: float = -1.0  # added to the normalized dense reward: <= 0, so success ending an episode is never worse
-    workers: int = 2  # CPU simulation processes
+    workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
     eval_episodes: int = 10
     checkpoint_every: int = 10_000

@@ -1,0 +1,96 @@
+"""train-rl end to end on the smoke preset: a loadable policy, exact-count resume after SIGKILL, seeded
+repeatability, bad options."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from decoup import config
+from decoup.artifacts import ArtifactStore
+from decoup.rl import policy as policy_mod
+from decoup.sim.state import LAYOUT
+from decoup.stages.train_rl import checkpoint_dir, updates_due
+from tests.conftest import REPO, assert_user_error, run_cli
+
+pytestmark = pytest.mark.sim
+
+
+def _train(outputs, *extra, timeout=600):
+    return run_cli("train-rl", "preset=smoke", f"outputs_dir={outputs}", *extra, timeout=timeout)
+
+
+def test_smoke_trains_and_writes_a_loadable_policy(tmp_path):
+    proc = _train(tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    store = ArtifactStore(tmp_path)
+    art = store.resolve("policy")
+    m = art.manifest
+    assert m["state_layout"] == LAYOUT.version and m["agent"] == "floating_gripper"
+    assert m["metrics"]["env_steps"] == 300 and m["metrics"]["updates"] == 100
+    rows = list(csv.DictReader(open(art.file("metrics.csv"))))
+    assert [int(r["env_steps"]) for r in rows] == [150, 300]
+    pol = policy_mod.load(store, "latest", layout=LAYOUT.version)
+    act = pol.act(torch.zeros(4, LAYOUT.dim))
+    assert act.shape == (4, 8) and bool((act.abs() <= 1).all())
+    with pytest.raises(Exception, match="state_layout"):
+        policy_mod.load(store, "latest", layout="decoup-state-v0")
+
+
+def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):
+    args = ["preset=smoke", f"outputs_dir={tmp_path}", "rl.total_steps=600", "rl.checkpoint_every=100",
+            "rl.workers=1"]
+    cfg = config.load(args)
+    ckpt = checkpoint_dir(cfg)
+    proc = subprocess.Popen([sys.executable, "-m", "decoup.cli.main", "train-rl", *args], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        latest = ckpt / "LATEST"
+        if latest.exists() and int(latest.read_text().split("-")[1]) >= 200:
+            break
+        time.sleep(0.2)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("no checkpoint appeared")
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = int((ckpt / "LATEST").read_text().split("-")[1])
+    assert killed_at < 600
+    assert ArtifactStore(tmp_path).list("policy") == []  # a killed run publishes nothing
+    resumed = run_cli("train-rl", *args, "resume=true")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "resumed from ckpt-" in resumed.stderr
+    m = ArtifactStore(tmp_path).resolve("policy").manifest["metrics"]
+    assert m["env_steps"] == 600
+    assert m["updates"] == updates_due(cfg, 600)
+    rows = list(csv.DictReader(open(ArtifactStore(tmp_path).resolve("policy").file("metrics.csv"))))
+    steps = [int(r["env_steps"]) for r in rows]
+    assert steps == sorted(set(steps))
+
+
+def test_seeded_runs_repeat(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out in (a, b):
+        proc = _train(out, "seed=3")
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    wa = torch.load(ArtifactStore(a).resolve("policy").file("policy.pt"))["actor"]
+    wb = torch.load(ArtifactStore(b).resolve("policy").file("policy.pt"))["actor"]
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["rl.total_steps=-5"], "rl.total_steps"),
+    (["rl.agent=hexapod"], "rl.agent"),
+    (["--train-size", "7"], "cabinets.train_size"),
+    (["rl.hidden=[]"], "rl.hidden"),
+    (["rl.gamma=1.5"], "rl.gamma"),
+    (["--device", "tpu"], "device"),
+])
+def test_bad_options_fail_with_one_line(tmp_path, args, needle):
+    assert_user_error(run_cli("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)
