@@ -1,11 +1,20 @@
-"""One progress bar style for long work: count, rate, ETA and a live status (e.g. the success rate so far)."""
+"""One progress bar style for long work: count, rate, ETA and a live status (e.g. the success rate so far).
+
+When stderr is not a terminal (a log file, CI), the bar prints a plain status line every `LOG_EVERY_S`
+seconds instead, so background runs can be followed with `tail -f`.
+"""
 
 from __future__ import annotations
+
+import sys
+import time
 
 from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn,
                            TimeRemainingColumn)
 from rich.text import Text
+
+LOG_EVERY_S = 30.0
 
 
 class RateColumn(ProgressColumn):
@@ -18,8 +27,27 @@ class RateColumn(ProgressColumn):
         return Text(f"{speed:7.1f} {self.unit}/s" if speed else f"      - {self.unit}/s", style="cyan")
 
 
+class _Progress(Progress):
+    def __init__(self, *columns, unit: str, **kwargs):
+        super().__init__(*columns, **kwargs)
+        self.unit = unit
+        self._last_log = 0.0
+        self._plain = not self.console.is_terminal
+
+    def update(self, task_id, **kwargs):
+        super().update(task_id, **kwargs)
+        now = time.monotonic()
+        if self._plain and now - self._last_log >= LOG_EVERY_S:
+            self._last_log = now
+            t = self._tasks[task_id]
+            speed = t.speed or 0.0
+            eta = f"{t.time_remaining:.0f}s" if t.time_remaining is not None else "-"
+            print(f"[{t.description}] {t.completed:.0f}/{t.total:.0f} {self.unit}, {speed:.1f} {self.unit}/s, "
+                  f"eta {eta}, {t.fields.get('status', '')}", file=sys.stderr, flush=True)
+
+
 def progress(unit: str = "it") -> Progress:
     """Use as `with progress("episodes") as p: t = p.add_task("oracle", total=n, status="")`."""
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), RateColumn(unit),
-                    TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(), TextColumn("{task.fields[status]}"),
-                    console=Console(stderr=True), refresh_per_second=4)
+    return _Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), RateColumn(unit),
+                     TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(), TextColumn("{task.fields[status]}"),
+                     unit=unit, console=Console(stderr=True), refresh_per_second=4)

@@ -5,6 +5,7 @@ replay buffer, collector. The loop lives in decoup/stages/train_rl.py.
 from __future__ import annotations
 
 import functools
+import os
 
 import torch
 from tensordict.nn import InteractionType, TensorDictModule
@@ -43,7 +44,10 @@ def make_train_env(cfg, cabinets):
     if cfg.sim.backend == "physx_cuda":
         env = make()
     elif cfg.rl.workers > 1:
-        env = ParallelEnv(cfg.rl.workers, EnvCreator(make), mp_start_method="spawn")
+        # Workers get one torch thread (TorchRL's default); the learner keeps the cores the workers leave, since
+        # oversubscribed cores make every small tensor op slow (TorchRL would give it workers + 1 threads).
+        learner_threads = max(1, (os.cpu_count() or 1) - cfg.rl.workers)
+        env = ParallelEnv(cfg.rl.workers, EnvCreator(make), mp_start_method="spawn", num_threads=learner_threads)
     else:
         env = SerialEnv(1, make)
     env.set_seed(cfg.seed)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
-
 from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVelControllerConfig
 from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.floating_panda_gripper import FloatingPandaGripper

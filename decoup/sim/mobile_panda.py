@@ -18,13 +18,11 @@ from pathlib import Path
 import numpy as np
 import sapien
 import torch
-
 from mani_skill import PACKAGE_ASSET_DIR
 from mani_skill.agents.base_agent import BaseAgent
 from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVelControllerConfig
 from mani_skill.agents.registration import register_agent
 from mani_skill.sensors.camera import CameraConfig
-
 
 from decoup.sim.floating_gripper import FINGER_LIMITS, FINGER_PAD_POINTS
 

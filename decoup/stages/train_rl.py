@@ -50,6 +50,20 @@ def updates_due(cfg, env_steps: int) -> int:
     return int(cfg.rl.utd * max(0, env_steps - cfg.rl.warmup_steps))
 
 
+def _tensorboard(path: Path):
+    """A TensorBoard writer when tensorboard is installed (optional; the CSV log is always written)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(path))
+
+
+def crossed(before: int, now: int, every: int) -> bool:
+    """Did the step count pass a multiple of `every`?"""
+    return now // every > before // every
+
+
 def _rng_state() -> dict:
     return dict(torch=torch.get_rng_state(), numpy=np.random.get_state(), python=random.getstate())
 
@@ -81,6 +95,7 @@ class Trainer:
         self.last_loss = dict(loss_actor=float("nan"), loss_qvalue=float("nan"))
         self.recent_success: list[bool] = []
         self.recent_return: list[float] = []
+        self.tb = _tensorboard(work / "tensorboard")
 
     # ---- state ----------------------------------------------------------------------------------
     def save(self) -> None:
@@ -138,6 +153,10 @@ class Trainer:
             train_success=mean(self.recent_success), train_return=mean(self.recent_return),
             eval_success=ev["success_rate"], eval_return=ev["mean_return"], eval_length=ev["mean_length"],
             alpha=float(self.loss.log_alpha.exp()), **self.last_loss, **rates))
+        if self.tb is not None:
+            for k, v in self.rows[-1].items():
+                if k != "env_steps":
+                    self.tb.add_scalar(f"train-rl/{k}", v, c["env_steps"])
 
     # ---- the loop ------------------------------------------------------------------------------
     def train(self) -> None:
@@ -165,12 +184,11 @@ class Trainer:
                     collector.update_policy_weights_()
                     elapsed = time.time() - t0
                     c["wall_s"] = wall0 + elapsed
-                    crossed = lambda every: c["env_steps"] // every > prev // every  # noqa: E731
                     finished = c["env_steps"] >= cfg.rl.total_steps
-                    if crossed(cfg.rl.eval_every) or finished:
+                    if crossed(prev, c["env_steps"], cfg.rl.eval_every) or finished:
                         self.evaluate(dict(env_steps_per_s=round((c["env_steps"] - steps0) / max(elapsed, 1e-6), 1),
                                            updates_per_s=round((c["updates"] - updates0) / max(elapsed, 1e-6), 1)))
-                    if crossed(cfg.rl.checkpoint_every) or finished:
+                    if crossed(prev, c["env_steps"], cfg.rl.checkpoint_every) or finished:
                         self.save()
                     status = f"upd {c['updates']}" + (f" | eval success {self.rows[-1]['eval_success']:.2f}"
                                                       if self.rows else "")
