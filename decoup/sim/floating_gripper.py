@@ -28,6 +28,22 @@ ROOT_ROT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 FINGER_PAD_POINTS = np.stack([np.zeros(10), np.zeros(10), np.linspace(0.036, 0.054, 10)], axis=1)
 
 
+def finger_pad_points(links, device) -> torch.Tensor:
+    """[b, 2, 10, 3] world positions of the pad sample points of two finger links (both agents' fingers)."""
+    pts = torch.as_tensor(FINGER_PAD_POINTS, dtype=torch.float32, device=device)
+    out = []
+    for link in links:
+        m = link.pose.to_transformation_matrix()  # [b, 4, 4]
+        out.append(pts @ m[:, :3, :3].transpose(1, 2) + m[:, None, :3, 3])
+    return torch.stack(out, dim=1)
+
+
+def finger_state(links) -> dict[str, torch.Tensor]:
+    """finger_pos and finger_vel slices of the state layouts: both fingers' world positions and velocities."""
+    return dict(finger_pos=torch.cat([link.pose.p for link in links], 1),
+                finger_vel=torch.cat([link.linear_velocity for link in links], 1))
+
+
 def rot_to_quat_wxyz(R: np.ndarray) -> list[float]:
     from transforms3d.quaternions import mat2quat
 
@@ -57,19 +73,12 @@ class DecoupFloatingGripper(FloatingPandaGripper):
 
     def finger_points(self) -> torch.Tensor:
         """[b, 2, 10, 3] world positions of points on both finger pads' inner surfaces."""
-        pts = torch.as_tensor(FINGER_PAD_POINTS, dtype=torch.float32, device=self.device)
-        out = []
-        for link in (self.finger1_link, self.finger2_link):
-            m = link.pose.to_transformation_matrix()  # [b, 4, 4]
-            out.append(pts @ m[:, :3, :3].transpose(1, 2) + m[:, None, :3, 3])
-        return torch.stack(out, dim=1)
+        return finger_pad_points((self.finger1_link, self.finger2_link), self.device)
 
     def state_parts(self) -> dict[str, torch.Tensor]:
         """s_ee of the state layout: virtual joints, finger world positions and velocities."""
         qpos, qvel = self.robot.get_qpos(), self.robot.get_qvel()
-        return dict(vq_pos=qpos[:, :6], vq_vel=qvel[:, :6],
-                    finger_pos=torch.cat([self.finger1_link.pose.p, self.finger2_link.pose.p], 1),
-                    finger_vel=torch.cat([self.finger1_link.linear_velocity, self.finger2_link.linear_velocity], 1))
+        return dict(vq_pos=qpos[:, :6], vq_vel=qvel[:, :6], **finger_state((self.finger1_link, self.finger2_link)))
 
     @staticmethod
     def qpos_for_pose(p_world: torch.Tensor, R_world: torch.Tensor) -> torch.Tensor:

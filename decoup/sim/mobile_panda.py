@@ -24,7 +24,7 @@ from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVel
 from mani_skill.agents.registration import register_agent
 from mani_skill.sensors.camera import CameraConfig
 
-from decoup.sim.floating_gripper import FINGER_LIMITS, FINGER_PAD_POINTS
+from decoup.sim.floating_gripper import FINGER_LIMITS, finger_pad_points, finger_state
 
 SHIPPED_URDF = Path(PACKAGE_ASSET_DIR) / "robots" / "panda" / "mobile_panda_single_arm.urdf"
 BASE_JOINTS = ["root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint", "linear_actuator_height"]
@@ -119,17 +119,11 @@ class DecoupMobilePanda(BaseAgent):
             link.set_collision_group_bit(group=2, bit_idx=ROBOT_COLLISION_BIT, bit=1)
 
     def finger_points(self) -> torch.Tensor:
-        pts = torch.as_tensor(FINGER_PAD_POINTS, dtype=torch.float32, device=self.device)
-        out = []
-        for link in (self.finger1_link, self.finger2_link):
-            m = link.pose.to_transformation_matrix()
-            out.append(pts @ m[:, :3, :3].transpose(1, 2) + m[:, None, :3, 3])
-        return torch.stack(out, dim=1)
+        return finger_pad_points((self.finger1_link, self.finger2_link), self.device)
 
     def state_parts(self) -> dict[str, torch.Tensor]:
         return dict(robot_qpos=self.robot.get_qpos(), robot_qvel=self.robot.get_qvel(),
-                    finger_pos=torch.cat([self.finger1_link.pose.p, self.finger2_link.pose.p], 1),
-                    finger_vel=torch.cat([self.finger1_link.linear_velocity, self.finger2_link.linear_velocity], 1))
+                    **finger_state((self.finger1_link, self.finger2_link)))
 
     def rest_qpos(self, xy: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
         b = xy.shape[0]
