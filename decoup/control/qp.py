@@ -1,0 +1,88 @@
+"""The paper's whole-body QP (placo.Problem), and the two ablation controllers.
+
+    minimize  q̇ᵀ C q̇   subject to  J(q) q̇ = ẋ_ee,d   and   q̇_min <= q̇ <= q̇_max      (11 base + arm joints)
+
+C = diag(c_base I4, c_arm I7). With the look-ahead flag z (can the arm alone reach the gripper's pose k steps
+ahead?): z = 1 -> c_base = ω1, c_arm = ω2 (keep the base still); z = 0 -> c_base = ω2, c_arm = ω1 (move the base).
+When the equality cannot hold within the bounds, the QP is solved again with the equality as a soft task
+(weight `soft_weight`): the closest feasible motion, never an exception.
+
+Controllers: `qp` (the paper), `qp_uniform` (C = I, no look-ahead), `ik` (damped least-squares velocity IK over
+all joints toward the gripper pose, no weighting, clipped to the bounds afterwards).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+N_BASE, N_ARM = 4, 7
+CONTROLLERS = ("qp", "qp_uniform", "ik")
+
+
+@dataclass
+class QPResult:
+    qdot: np.ndarray  # (11,)
+    feasible: bool  # the hard equality held
+    solve_s: float
+    c_base: float
+    c_arm: float
+
+
+class WholeBodyController:
+    def __init__(self, vel_limit: np.ndarray, kind: str = "qp", omega1: float = 20.0, omega2: float = 0.1,
+                 soft_weight: float = 1e3, locked: list[int] | tuple[int, ...] = ()):
+        import placo
+
+        if kind not in CONTROLLERS:
+            raise ValueError(kind)
+        self.placo = placo
+        self.kind = kind
+        self.limit = np.array(vel_limit, dtype=float).copy()
+        self.limit[list(locked)] = 0.0  # a locked joint has zero velocity bounds
+        self.omega1, self.omega2, self.soft_weight = omega1, omega2, soft_weight
+
+    def weights(self, z: bool | None) -> tuple[float, float]:
+        if self.kind != "qp" or z is None:
+            return 1.0, 1.0
+        return (self.omega1, self.omega2) if z else (self.omega2, self.omega1)
+
+    def solve(self, J: np.ndarray, xdot: np.ndarray, z: bool | None = None) -> QPResult:
+        t0 = time.perf_counter()
+        c_base, c_arm = self.weights(z)
+        if self.kind == "ik":
+            qdot = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), xdot)
+            qdot = np.clip(qdot, -self.limit, self.limit)
+            feasible = bool(np.allclose(J @ qdot, xdot, atol=1e-4))
+            return QPResult(qdot, feasible, time.perf_counter() - t0, c_base, c_arm)
+        cost = np.sqrt(np.r_[np.full(N_BASE, c_base), np.full(N_ARM, c_arm)])
+        try:
+            qdot = self._qp(J, xdot, cost, hard=True)
+            feasible = True
+        except RuntimeError:  # placo's QPError: the equality cannot hold within the bounds
+            qdot = self._qp(J, xdot, cost, hard=False)
+            feasible = False
+        return QPResult(np.clip(qdot, -self.limit, self.limit), feasible, time.perf_counter() - t0, c_base, c_arm)
+
+    def _qp(self, J, xdot, cost, hard: bool) -> np.ndarray:
+        problem = self.placo.Problem()
+        x = problem.add_variable(N_BASE + N_ARM)
+        track = problem.add_constraint(x.expr().left_multiply(J) == xdot)
+        if hard:
+            track.configure("hard")
+        else:
+            track.configure("soft", self.soft_weight)
+        problem.add_constraint(x.expr().left_multiply(np.diag(cost)) == np.zeros(N_BASE + N_ARM)).configure(
+            "soft", 1.0)
+        problem.add_limit(x.expr(), self.limit)
+        problem.solve()
+        return np.array(x.value)
+
+
+def base_motion_share(J: np.ndarray, qdot: np.ndarray) -> float:
+    """Share of the hand's linear velocity produced by the base joints (0: arm only, 1: base only)."""
+    vb = np.linalg.norm(J[:3, :N_BASE] @ qdot[:N_BASE])
+    va = np.linalg.norm(J[:3, N_BASE:] @ qdot[N_BASE:])
+    return float(vb / (vb + va)) if vb + va > 1e-9 else 0.0

@@ -1,0 +1,98 @@
+"""The whole-body QP: the equality when feasible, bounds always, look-ahead weighting, best effort when
+infeasible, locked joints; the kinematics model against the simulator."""
+
+import numpy as np
+import pytest
+
+from decoup.control.kinematics import RobotKinematics
+from decoup.control.qp import N_BASE, WholeBodyController, base_motion_share
+from decoup.sim.mobile_panda import REST_ARM, REST_LIFT
+
+LIMIT = np.r_[1.0, 1.0, 1.5, 0.5, np.full(7, np.pi)]
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return RobotKinematics()
+
+
+@pytest.fixture(scope="module")
+def q_rest():
+    return np.r_[-1.7, 0.1, 0.05, REST_LIFT, REST_ARM]
+
+
+def _random_twists(n, scale, seed=0):
+    rng = np.random.default_rng(seed)
+    return [np.r_[rng.normal(0, scale, 3), rng.normal(0, scale, 3)] for _ in range(n)]
+
+
+def test_equality_holds_when_feasible_and_bounds_always(kin, q_rest):
+    J = kin.jacobian(q_rest)
+    ctrl = WholeBodyController(LIMIT)
+    for z in (True, False, None):
+        for xdot in _random_twists(20, 0.15, seed=int(bool(z))):
+            r = ctrl.solve(J, xdot, z)
+            assert r.feasible
+            assert np.allclose(J @ r.qdot, xdot, atol=1e-5)
+            assert np.all(np.abs(r.qdot) <= LIMIT + 1e-9)
+
+
+def test_infeasible_target_gives_bounded_best_effort(kin, q_rest):
+    J = kin.jacobian(q_rest)
+    ctrl = WholeBodyController(LIMIT)
+    xdot = np.r_[8.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # 8 m/s: beyond every joint's bound
+    r = ctrl.solve(J, xdot, True)
+    assert not r.feasible
+    assert np.all(np.abs(r.qdot) <= LIMIT + 1e-9)
+    achieved = J @ r.qdot
+    assert achieved[0] > 0.5  # moves the right way, as far as it can
+    assert np.linalg.norm(achieved - xdot) < np.linalg.norm(xdot)
+
+
+def test_failed_look_ahead_moves_the_base_more(kin, q_rest):
+    J = kin.jacobian(q_rest)
+    ctrl = WholeBodyController(LIMIT)
+    shares = {z: np.mean([base_motion_share(J, ctrl.solve(J, x, z).qdot) for x in _random_twists(30, 0.1)])
+              for z in (True, False)}
+    assert shares[False] > shares[True] + 0.3
+    assert ctrl.weights(True) == (20.0, 0.1) and ctrl.weights(False) == (0.1, 20.0)
+
+
+def test_locked_joints_never_move(kin, q_rest):
+    J = kin.jacobian(q_rest)
+    for locked in ([N_BASE + 0], [N_BASE + 3], [0, 1, 2]):
+        ctrl = WholeBodyController(LIMIT, locked=locked)
+        for xdot in _random_twists(10, 0.1, seed=3):
+            r = ctrl.solve(J, xdot, True)
+            assert np.all(r.qdot[locked] == 0.0)
+
+
+def test_uniform_and_ik_variants(kin, q_rest):
+    J = kin.jacobian(q_rest)
+    xdot = np.r_[0.1, -0.05, 0.02, 0.0, 0.2, 0.0]
+    uni = WholeBodyController(LIMIT, kind="qp_uniform")
+    assert uni.weights(True) == (1.0, 1.0)
+    assert np.allclose(J @ uni.solve(J, xdot).qdot, xdot, atol=1e-5)
+    ik = WholeBodyController(LIMIT, kind="ik").solve(J, xdot)
+    assert np.allclose(J @ ik.qdot, xdot, atol=1e-3) and np.all(np.abs(ik.qdot) <= LIMIT)
+
+
+def test_kinematics_jacobian_matches_finite_differences(kin, q_rest):
+    T0 = kin.hand_pose(q_rest)
+    J = kin.jacobian(q_rest)
+    eps = 1e-6
+    for i in range(11):
+        dq = q_rest.copy()
+        dq[i] += eps
+        assert np.allclose((kin.hand_pose(dq)[:3, 3] - T0[:3, 3]) / eps, J[:3, i], atol=1e-4)
+
+
+def test_fixed_base_ik_reaches_near_and_refuses_far(kin, q_rest):
+    T = kin.hand_pose(q_rest)
+    near = T.copy()
+    near[:3, 3] += [0.1, 0.05, -0.05]
+    ok, q = kin.fixed_base_ik(q_rest, near)
+    assert ok and np.allclose(q[:N_BASE], q_rest[:N_BASE])
+    far = T.copy()
+    far[0, 3] += 1.5
+    assert not kin.fixed_base_ik(q_rest, far)[0]
