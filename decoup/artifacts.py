@@ -36,6 +36,7 @@ PRODUCERS: dict[str, str] = {
     "cabinet-preview": "decoup cabinets preview",
     "oracle": "decoup oracle",
     "policy": "decoup train-rl",
+    "results": "decoup eval",
 }
 
 

@@ -45,6 +45,7 @@ class RobotConfig:
     arm_vel_limit: float = 3.141592653589793  # rad/s, the paper's joint velocity limit
     base_vel_limit: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5, 0.5])  # x, y (m/s), yaw (rad/s), lift (m/s)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    locked_joints: list[str] = field(default_factory=list)  # e.g. [right_panda_joint4]: zero velocity bounds
 
 
 @dataclass
@@ -95,6 +96,21 @@ class RLConfig:
 
 
 @dataclass
+class EvalConfig:
+    """`decoup eval`: a skill (policy artifact or the oracle) on the floating gripper (ee) or the robot."""
+
+    agent: str = "robot"  # ee (the floating gripper itself) | robot (the mobile Panda tracking it)
+    state: str = "truth"  # truth: ground-truth object state (vision arrives with its stage)
+    policy: str = "latest"  # a policy artifact: run id, path or latest; or "oracle" (the scripted opener)
+    controller: str = "qp"  # qp (the paper) | qp_uniform (C = I, no look-ahead) | ik (plain velocity IK)
+    seeds: list[int] = field(default_factory=lambda: [0])
+    episodes: int = 10  # per seed; cabinets of the split taken in turn
+    lookahead_k: int = 10
+    omega1: float = 20.0
+    omega2: float = 0.1
+
+
+@dataclass
 class Config:
     preset_name: str = "quick"
     outputs_dir: str = "outputs"
@@ -106,6 +122,7 @@ class Config:
     preview: PreviewConfig = field(default_factory=PreviewConfig)
     oracle: OracleConfig = field(default_factory=OracleConfig)
     rl: RLConfig = field(default_factory=RLConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
     resume: bool = False  # continue the last checkpoint of a run with the same configuration
 
 
@@ -121,11 +138,14 @@ CHOICES = {
     "sim.reward_mode": ("dense", "normalized_dense", "sparse"),
     "device": ("auto", "cpu", "cuda"),
     "rl.agent": ("floating_gripper", "mobile_panda"),
+    "eval.agent": ("ee", "robot"),
+    "eval.state": ("truth",),
+    "eval.controller": ("qp", "qp_uniform", "ik"),
 }
 POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_envs", "sim.max_episode_steps",
             "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
             "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
-            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init")
+            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.lookahead_k")
 
 
 def _register_schema() -> None:
@@ -209,6 +229,14 @@ def validate(cfg: DictConfig) -> None:
         raise UserError(f"bad value for 'rl.hidden': {list(cfg.rl.hidden)}", "give layer widths, e.g. rl.hidden=[256,256]")
     if cfg.rl.gamma >= 1:
         raise UserError(f"bad value for 'rl.gamma': {cfg.rl.gamma}", "use a discount in (0, 1)")
+    from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
+
+    bad = [j for j in cfg.robot.locked_joints if j not in BASE_JOINTS + ARM_JOINTS]
+    if bad:
+        raise UserError(f"bad value for 'robot.locked_joints': unknown joint '{bad[0]}'",
+                        f"use names from {', '.join(BASE_JOINTS + ARM_JOINTS)}")
+    if not cfg.eval.seeds:
+        raise UserError("bad value for 'eval.seeds': empty", "give seeds, e.g. eval.seeds=[0,1,2]")
     if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:
         raise UserError(f"bad value for 'robot.base_vel_limit': {list(cfg.robot.base_vel_limit)}",
                         "give 4 positive limits: x, y (m/s), yaw (rad/s), lift (m/s)")

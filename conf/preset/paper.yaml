@@ -12,3 +12,6 @@ rl:
   eval_every: 100000
   eval_episodes: 30
   checkpoint_every: 50000
+eval:
+  episodes: 100
+  seeds: [0, 1, 2]

@@ -12,3 +12,6 @@ rl:
   eval_every: 10000
   eval_episodes: 10
   checkpoint_every: 5000
+eval:
+  episodes: 10
+  seeds: [0]

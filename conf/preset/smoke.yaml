@@ -16,3 +16,6 @@ rl:
   eval_every: 150
   eval_episodes: 1
   checkpoint_every: 100
+eval:
+  episodes: 1
+  seeds: [0]

@@ -51,11 +51,12 @@ def _add_command(sub, name: str, help: str, description: str, flags: list[Flag],
     for flag, key, text in flags:
         p.add_argument(flag, dest=f"flag:{key}", metavar="VALUE", help=f"{text} (= {key}=VALUE)")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="hydra overrides")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, flags=flags)
     return p
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
+    aliases = {flag.lstrip("-").replace("-", "_"): key for flag, key, _ in getattr(args, "flags", [])}
     out = []
     for dest, value in vars(args).items():
         if dest.startswith("flag:") and value is not None:
@@ -63,7 +64,9 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     for item in args.overrides:
         if "=" not in item:
             raise UserError(f"'{item}' is not an override", "write overrides as key=value, e.g. cabinets.split=test")
-        out.append(item)
+        name, value = item.split("=", 1)
+        # A command's flag names double as override keys: `decoup eval agent=robot split=test`.
+        out.append(f"{aliases[name]}={value}" if name in aliases and name not in ("preset",) else item)
     return out
 
 
@@ -119,6 +122,21 @@ TRAIN_RL_FLAGS: list[Flag] = [
 ]
 
 
+def cmd_eval(args):
+    from decoup.stages import evaluate
+
+    return evaluate.run(_load(args))
+
+
+EVAL_FLAGS: list[Flag] = [
+    ("--agent", "eval.agent", "ee (the floating gripper) | robot (the mobile Panda tracking it)"),
+    ("--state", "eval.state", "truth (ground-truth object state)"),
+    ("--policy", "eval.policy", "policy artifact: run id, path, latest; or oracle"),
+    ("--controller", "eval.controller", "qp (the paper) | qp_uniform | ik"),
+    ("--episodes", "eval.episodes", "episodes per seed"),
+]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="decoup",
@@ -160,6 +178,11 @@ def build_parser() -> argparse.ArgumentParser:
                  "checkpoints every rl.checkpoint_every steps (resume=true continues a killed run), and publishes "
                  "a 'policy' artifact with weights, metrics.csv and learning_curve.png.",
                  COMMON_FLAGS + CABINET_FLAGS[:3] + TRAIN_RL_FLAGS, cmd_train_rl)
+    _add_command(sub, "eval", "evaluate a skill on the floating gripper (ee) or the robot (robot) on a split",
+                 "Run a policy artifact (or the oracle) for eval.episodes episodes per seed in eval.seeds on the "
+                 "cabinets of the split. With --agent robot the mobile Panda tracks the floating gripper through "
+                 "the whole-body QP (--controller); per-episode records and aggregates with 95% confidence "
+                 "intervals go to a 'results' artifact.", COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, cmd_eval)
     return parser
 
 

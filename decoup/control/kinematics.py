@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from decoup.sim.mobile_panda import ARM_JOINTS, BASE_JOINTS, cache_dir, corrected_urdf
+from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
+from decoup.sim.mobile_panda import cache_dir, corrected_urdf
 
 JOINTS = BASE_JOINTS + ARM_JOINTS  # the 11 joints the QP drives, in the robot's qpos order
 HAND = "right_panda_hand"

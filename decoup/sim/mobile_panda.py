@@ -25,11 +25,9 @@ from mani_skill.agents.registration import register_agent
 from mani_skill.sensors.camera import CameraConfig
 
 from decoup.sim.floating_gripper import FINGER_LIMITS, finger_pad_points, finger_state
+from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS, FINGER_JOINTS
 
 SHIPPED_URDF = Path(PACKAGE_ASSET_DIR) / "robots" / "panda" / "mobile_panda_single_arm.urdf"
-BASE_JOINTS = ["root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint", "linear_actuator_height"]
-ARM_JOINTS = [f"right_panda_joint{i}" for i in range(1, 8)]
-FINGER_JOINTS = ["right_panda_finger_joint1", "right_panda_finger_joint2"]
 ROBOT_COLLISION_BIT = 30  # shared with the ground only: the robot does not touch the floor, but does the cabinet
 
 # Rest configuration: lift, then arm. The hand points forward (base +x) with the fingers opening vertically, the

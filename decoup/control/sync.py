@@ -1,0 +1,196 @@
+"""Two worlds, one skill: the floating gripper acts in its own simulation, the mobile Panda follows in another.
+
+Clocks: both envs step at the same control rate (dt = 0.05 s); robot step t and floating step t are the same
+instant. Frames: both worlds share one world frame (cabinet at the origin, robot root at the origin, its base a
+set of joints), so poses pass between them unchanged.
+
+Each control step (`RobotTracker.step`):
+1. mirror the robot into the floating world: cabinet joint positions/velocities, the gripper's virtual joints
+   set so its hand is where the robot's hand is (and moving as it moves), the fingers;
+2. `qp` only: roll the skill k steps ahead in the floating world from there and ask whether the arm alone
+   (base fixed) reaches that pose (z), then restore the floating world;
+3. the skill acts once in the floating world; its hand pose after the step is x_h,t+dt;
+4. ẋ_ee,d = (x_h,t+dt - x_ee,t) / dt; the controller turns it into joint velocities; the robot steps with them
+   and with the skill's finger targets.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from scipy.spatial.transform import Rotation
+
+from decoup.control.kinematics import RobotKinematics
+from decoup.control.qp import N_BASE, WholeBodyController, base_motion_share
+from decoup.sim.floating_gripper import DecoupFloatingGripper as FG
+
+
+class PolicyDriver:
+    """A policy artifact as the skill: deterministic action from the floating world's state observation."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def act(self, env, obs) -> torch.Tensor:
+        return self.policy.act(obs)
+
+    def reset(self) -> None:
+        pass
+
+    def get_state(self):
+        return None
+
+    def set_state(self, state) -> None:
+        pass
+
+
+class OracleDriver:
+    """The scripted opener as the skill (privileged: it reads the floating world directly)."""
+
+    def __init__(self, oracle):
+        self.oracle = oracle
+
+    def act(self, env, obs) -> torch.Tensor:
+        return self.oracle.act()
+
+    def reset(self) -> None:
+        self.oracle.reset()
+
+    def get_state(self):
+        return self.oracle.phase.clone(), self.oracle.timer.clone()
+
+    def set_state(self, state) -> None:
+        self.oracle.phase, self.oracle.timer = state[0].clone(), state[1].clone()
+
+
+def mirror(float_u, robot_u) -> None:
+    """Put the floating world into the robot world's state (cabinet, hand pose and twist, fingers)."""
+    float_u.cabinet.set_qpos(robot_u.cabinet.get_qpos())
+    float_u.cabinet.set_qvel(robot_u.cabinet.get_qvel())
+    p, R = robot_u.hand_pose()
+    q6 = FG.qpos_for_pose(p, R)
+    hand = robot_u.agent.hand
+    qd6 = FG.joint_velocity_for_twist(q6, hand.linear_velocity, hand.angular_velocity)
+    rq, rqd = robot_u.agent.robot.get_qpos(), robot_u.agent.robot.get_qvel()
+    float_u.agent.robot.set_qpos(torch.cat([q6, rq[:, -2:]], 1))
+    float_u.agent.robot.set_qvel(torch.cat([qd6, rqd[:, -2:]], 1))
+
+
+def pose_error(p_a, R_a, p_b, R_b) -> tuple[float, float]:
+    """Position (cm) and rotation (deg) between two poses."""
+    rot = Rotation.from_matrix(R_b @ R_a.T).magnitude()
+    return float(np.linalg.norm(p_b - p_a) * 100), float(np.degrees(rot))
+
+
+@dataclass
+class StepLog:
+    pos_err_cm: list = field(default_factory=list)
+    rot_err_deg: list = field(default_factory=list)
+    qdot_abs_max: list = field(default_factory=list)
+    at_limit: list = field(default_factory=list)
+    sigma_min: list = field(default_factory=list)
+    solve_s: list = field(default_factory=list)
+    base_share: list = field(default_factory=list)
+    feasible: list = field(default_factory=list)
+    z: list = field(default_factory=list)
+
+    def summary(self) -> dict:
+        a = {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
+        q = lambda x, p: float(np.percentile(x, p)) if len(x) else float("nan")  # noqa: E731
+        return dict(ee_pos_err_cm=q(a["pos_err_cm"], 50), ee_pos_err_cm_p95=q(a["pos_err_cm"], 95),
+                    ee_rot_err_deg=q(a["rot_err_deg"], 50), max_qdot=float(a["qdot_abs_max"].max(initial=0)),
+                    share_at_vel_limit=float(a["at_limit"].mean()) if len(a["at_limit"]) else 0.0,
+                    min_sigma_arm=float(a["sigma_min"].min(initial=np.inf)),
+                    qp_solve_ms_p50=q(a["solve_s"], 50) * 1e3, qp_solve_ms_p99=q(a["solve_s"], 99) * 1e3,
+                    base_motion_share=float(a["base_share"].mean()) if len(a["base_share"]) else 0.0,
+                    qp_feasible=float(a["feasible"].mean()) if len(a["feasible"]) else 1.0,
+                    lookahead_reachable=float(a["z"].mean()) if len(a["z"]) else float("nan"))
+
+
+class RobotTracker:
+    """Drives the robot env from a skill acting in the floating env (both single-env, CPU)."""
+
+    def __init__(self, float_env, robot_env, driver, controller: str = "qp", k: int = 10, omega1: float = 20.0,
+                 omega2: float = 0.1, locked: list[int] | tuple[int, ...] = ()):
+        self.fe, self.re = float_env.unwrapped, robot_env.unwrapped
+        self.robot_env = robot_env
+        self.driver, self.k, self.kind = driver, k, controller
+        self.kin = RobotKinematics()
+        lim = self.re.robot_limits
+        self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(7, float(lim["arm"]))]
+        self.ctrl = WholeBodyController(self.limit, controller, omega1, omega2, locked=locked)
+        self.dt = 1.0 / self.re.control_freq
+
+    def reset(self, seed: int, options: dict):
+        obs_r, info = self.robot_env.reset(seed=seed, options=options)
+        self.fe.reset(seed=seed, options=options)
+        self.driver.reset()
+        self.log = StepLog()
+        return obs_r, info
+
+    def _float_obs(self):
+        return self.fe.get_obs()
+
+    def look_ahead(self, q: np.ndarray) -> bool:
+        """Roll the skill k steps in the floating world; can the fixed-base arm reach the pose it ends at?"""
+        saved, dstate = self.fe.get_state_dict(), self.driver.get_state()
+        obs = self._float_obs()
+        for _ in range(self.k):
+            obs, *_ = self.fe.step(self.driver.act(self.fe, obs))
+        p, R = self.fe.hand_pose()
+        self.fe.set_state_dict(saved)
+        self.driver.set_state(dstate)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R[0].numpy(), p[0].numpy()
+        return self.kin.fixed_base_ik(q, T)[0]
+
+    def step(self):
+        re, fe = self.re, self.fe
+        mirror(fe, re)
+        q = re.agent.robot.get_qpos()[0, :11].numpy().astype(float)
+        z = self.look_ahead(q) if self.kind == "qp" else None
+        action_f = self.driver.act(fe, self._float_obs())
+        fe.step(action_f)
+        p_h, R_h = (x[0].numpy().astype(float) for x in fe.hand_pose())
+        T_ee = self.kin.hand_pose(q)
+        v = (p_h - T_ee[:3, 3]) / self.dt
+        w = Rotation.from_matrix(R_h @ T_ee[:3, :3].T).as_rotvec() / self.dt
+        J = self.kin.jacobian()
+        res = self.ctrl.solve(J, np.r_[v, w], z)
+        action = torch.cat([torch.as_tensor(res.qdot / np.maximum(self.limit, 1e-9), dtype=torch.float32).clamp(-1, 1),
+                            action_f[0, -2:].float()])[None]
+        out = self.robot_env.step(action)
+        # Metrics of this step.
+        p_r, R_r = (x[0].numpy().astype(float) for x in re.hand_pose())
+        pe, rerr = pose_error(p_h, R_h, p_r, R_r)
+        qd = re.agent.robot.get_qvel()[0, :11].numpy()
+        log = self.log
+        log.pos_err_cm.append(pe)
+        log.rot_err_deg.append(rerr)
+        log.qdot_abs_max.append(float(np.abs(qd[N_BASE:]).max()))
+        log.at_limit.append(bool(np.any(np.abs(res.qdot) >= 0.99 * self.limit - 1e-9) and self.limit.max() > 0))
+        log.sigma_min.append(float(np.linalg.svd(J[:, N_BASE:], compute_uv=False).min()))
+        log.solve_s.append(res.solve_s)
+        log.base_share.append(base_motion_share(J, res.qdot))
+        log.feasible.append(res.feasible)
+        if z is not None:
+            log.z.append(z)
+        return out
+
+    def run_episode(self, seed: int, options: dict, max_steps: int = 200) -> dict:
+        t0 = time.perf_counter()
+        self.reset(seed, options)
+        success, length, ret = False, 0, 0.0
+        for t in range(max_steps):
+            _, r, term, trunc, info = self.step()
+            ret += float(r[0])
+            length = t + 1
+            if bool(info["success"][0]):
+                success = True
+            if bool(term[0]) or bool(trunc[0]):
+                break
+        return dict(success=success, length=length, ret=ret, wall_s=time.perf_counter() - t0,
+                    opening=float(info["opening_frac"][0]), **self.log.summary())
