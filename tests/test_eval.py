@@ -1,0 +1,109 @@
+"""decoup eval: records and aggregates (CI arithmetic), the two worlds kept in sync, the robot tracking the
+oracle-driven gripper, locked joints, error paths."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from decoup import config
+from decoup.artifacts import ArtifactStore
+from decoup.sim import catalog
+from decoup.stages.evaluate import aggregate, mean_ci95
+from tests.conftest import assert_user_error, run_cli
+
+
+def test_ci95_matches_the_t_interval():
+    m, h = mean_ci95([0.8, 0.6, 0.7])
+    assert m == pytest.approx(0.7)
+    assert h == pytest.approx(4.303 * 0.1 / np.sqrt(3), rel=1e-3)  # t(0.975, 2) * sd / sqrt(n)
+    assert np.isnan(mean_ci95([0.5])[1])
+
+
+def test_aggregate_success_is_the_mean_of_per_seed_rates():
+    eps = [dict(seed=s, success=ok, length=n, ret=-1.0, ee_pos_err_cm=0.1, max_qdot=q)
+           for s, ok, n, q in [(0, True, 50, 1.0), (0, False, 200, 2.0), (1, True, 60, 0.5), (1, True, 70, 3.0)]]
+    agg = aggregate(eps, [0, 1])
+    assert agg["success_rate"] == pytest.approx(0.75)
+    assert agg["success_ci95"] == pytest.approx(12.706 * np.std([0.5, 1.0], ddof=1) / np.sqrt(2))
+    assert agg["mean_length"] == pytest.approx((125 + 65) / 2)
+    assert agg["max_qdot"] == 3.0 and agg["ee_pos_err_cm"] == pytest.approx(0.1)
+
+
+@pytest.mark.sim
+def test_mirror_puts_the_floating_world_where_the_robot_is():
+    from decoup.control.sync import mirror
+    from decoup.sim.env import make_env
+
+    cfg = config.load(["preset=smoke"])
+    fe, re = make_env(cfg), make_env(cfg, agent="mobile_panda")
+    try:
+        opts = dict(reconfigure=True, cabinet_index=2, target_drawer=0)
+        fe.reset(seed=7, options=opts)
+        re.reset(seed=7, options=opts)
+        fu, ru = fe.unwrapped, re.unwrapped
+        assert fu.episode_specs[0].id == ru.episode_specs[0].id and fu.target_index == ru.target_index
+        assert torch.allclose(fu.travel, ru.travel)
+        q = ru.cabinet.get_qpos().clone()
+        q[0, ru.target_link.joint.active_index[0]] = 0.05
+        ru.cabinet.set_qpos(q)
+        for _ in range(3):
+            re.step(torch.rand(13) * 0.4 - 0.2)
+        mirror(fu, ru)
+        pf, Rf = fu.hand_pose()
+        pr, Rr = ru.hand_pose()
+        assert torch.allclose(pf, pr, atol=1e-4) and torch.allclose(Rf, Rr, atol=1e-4)
+        assert torch.allclose(fu.cabinet.get_qpos(), ru.cabinet.get_qpos())
+        assert fu.control_freq == ru.control_freq  # one clock
+    finally:
+        fe.close()
+        re.close()
+
+
+@pytest.mark.sim
+def test_eval_ee_and_robot_with_the_oracle(tmp_path):
+    for agent in ("ee", "robot"):
+        proc = run_cli("eval", "preset=smoke", "policy=oracle", f"agent={agent}", "split=test",
+                       "eval.episodes=2", f"outputs_dir={tmp_path}")
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    store = ArtifactStore(tmp_path)
+    arts = store.list("results")
+    assert [a.manifest["variant"] for a in arts] == ["ee-s", "robot-s (qp)"]
+    robot = arts[1]
+    eps = [json.loads(x) for x in robot.file("episodes.jsonl").read_text().splitlines()]
+    test_ids = catalog.load_catalog("default").splits[0]["test"]
+    assert [e["cabinet"] for e in eps] == test_ids[:2]  # cabinets of the split taken in turn
+    m = robot.manifest["metrics"]
+    assert m["success_rate"] == 1.0
+    assert m["max_qdot"] <= np.pi + 0.05  # the arm stays under its velocity limit
+    assert m["ee_pos_err_cm"] < 1.0
+    info = json.loads(robot.file("eval_info.json").read_text())
+    assert info["aggregated"]["episodes"] == 2 and info["skill"] == "oracle"
+
+
+@pytest.mark.sim
+def test_locked_joint_never_moves_in_the_robot_episode():
+    from decoup.control.sync import OracleDriver, RobotTracker
+    from decoup.sim.env import make_env
+    from decoup.sim.oracle import Oracle
+
+    cfg = config.load(["preset=smoke"])
+    fe, re = make_env(cfg), make_env(cfg, agent="mobile_panda")
+    try:
+        tracker = RobotTracker(fe, re, OracleDriver(Oracle(fe)), controller="qp_uniform", locked=[4 + 3])
+        tracker.reset(seed=1, options=dict(reconfigure=True))
+        q0 = float(re.unwrapped.agent.robot.get_qpos()[0, 7])
+        for _ in range(40):
+            tracker.step()
+        assert abs(float(re.unwrapped.agent.robot.get_qpos()[0, 7]) - q0) < 2e-3
+    finally:
+        fe.close()
+        re.close()
+
+
+def test_eval_errors(tmp_path):
+    assert_user_error(run_cli("eval", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup train-rl")
+    assert_user_error(run_cli("eval", "agent=arm", f"outputs_dir={tmp_path}"), "eval.agent")
+    assert_user_error(run_cli("eval", "controller=mpc"), "eval.controller")
+    assert_user_error(run_cli("eval", "robot.locked_joints=[elbow]"), "robot.locked_joints")
