@@ -22,7 +22,7 @@ from decoup.progress import progress
 from decoup.sim import catalog
 from decoup.sim.env import make_env
 from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
-from decoup.sim.state import LAYOUT
+from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
 
 KIND = "results"
 SCHEMA_VERSION = 1
@@ -54,14 +54,20 @@ def aggregate(episodes: list[dict], seeds: list[int]) -> dict:
 
 
 def _skill(cfg, float_env, store):
+    """The driver and what it is: 'oracle', or a policy artifact for the floating gripper or the robot."""
     from decoup.control.sync import OracleDriver, PolicyDriver
     from decoup.rl import policy as policy_mod
     from decoup.sim.oracle import Oracle
 
     if cfg.eval.policy == "oracle":
-        return OracleDriver(Oracle(float_env)), "oracle"
-    pol = policy_mod.load(store, cfg.eval.policy, layout=LAYOUT.version)
-    return PolicyDriver(pol), cfg.eval.policy
+        return OracleDriver(Oracle(float_env)), "oracle", "floating_gripper"
+    art = store.resolve(policy_mod.KIND, cfg.eval.policy, schema_version=policy_mod.SCHEMA_VERSION)
+    agent = art.manifest.get("agent", "floating_gripper")
+    layout = ROBOT_LAYOUT if agent == "mobile_panda" else LAYOUT
+    pol = policy_mod.load(store, str(art.path), layout=layout.version)
+    if agent == "mobile_panda" and cfg.eval.agent != "robot":
+        raise UserError(f"policy {art.id} controls the robot directly (SAC-robot)", "evaluate it with --agent robot")
+    return PolicyDriver(pol), art.id, agent
 
 
 def run(cfg) -> int:
@@ -72,9 +78,12 @@ def run(cfg) -> int:
     store = ArtifactStore(config.outputs_dir(cfg))
     specs = catalog.select(cfg.cabinets)
     float_env = make_env(cfg, cabinets=specs)
-    driver, policy_ref = _skill(cfg, float_env, store)
-    tracker = None
-    if cfg.eval.agent == "robot":
+    driver, policy_ref, policy_agent = _skill(cfg, float_env, store)
+    tracker, direct_env = None, float_env
+    if policy_agent == "mobile_panda":  # SAC-robot: the policy drives the robot's joints itself
+        float_env.close()
+        float_env = direct_env = make_env(cfg, agent="mobile_panda", cabinets=specs)
+    elif cfg.eval.agent == "robot":
         robot_env = make_env(cfg, agent="mobile_panda", cabinets=specs)
         joints = BASE_JOINTS + ARM_JOINTS
         tracker = RobotTracker(float_env, robot_env, driver, cfg.eval.controller, cfg.eval.lookahead_k,
@@ -91,14 +100,15 @@ def run(cfg) -> int:
                 if tracker is not None:
                     res = tracker.run_episode(seed, options, cfg.sim.max_episode_steps)
                 else:
-                    res = _run_ee_episode(float_env, driver, seed, options, cfg.sim.max_episode_steps)
-                u = float_env.unwrapped
+                    res = _run_direct_episode(direct_env, driver, seed, options, cfg.sim.max_episode_steps)
+                u = direct_env.unwrapped if tracker is None else float_env.unwrapped
                 episodes.append(dict(episode=i, seed=s, reset_seed=seed, cabinet=specs[ci].id,
                                      drawer=u.target_index[0], **res))
                 rate = np.mean([e["success"] for e in episodes])
                 bar.update(task, advance=1, status=f"success {rate:.2f}")
     summary = aggregate(episodes, list(cfg.eval.seeds))
-    variant = f"{cfg.eval.agent}-s" + ("" if cfg.eval.agent == "ee" else f" ({cfg.eval.controller})")
+    variant = "sac-robot" if policy_agent == "mobile_panda" else \
+        f"{cfg.eval.agent}-s" + ("" if cfg.eval.agent == "ee" else f" ({cfg.eval.controller})")
     parents = {} if policy_ref == "oracle" else {"policy": store.resolve("policy", policy_ref, verify=False).id}
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
         with open(w.dir / "episodes.jsonl", "w") as f:
@@ -113,18 +123,23 @@ def run(cfg) -> int:
     return 0
 
 
-def _run_ee_episode(env, driver, seed: int, options: dict, max_steps: int) -> dict:
+def _run_direct_episode(env, driver, seed: int, options: dict, max_steps: int) -> dict:
+    """The skill acts on this env's own agent: the floating gripper (ee-s) or the robot (SAC-robot)."""
     obs, info = env.reset(seed=seed, options=options)
     driver.reset()
-    success, length, ret = False, 0, 0.0
+    success, length, ret, max_qdot = False, 0, 0.0, 0.0
+    robot = env.unwrapped.robot_uids == "decoup_mobile_panda"
     for t in range(max_steps):
         obs, r, term, trunc, info = env.step(driver.act(env.unwrapped, obs))
         ret += float(r[0])
         length = t + 1
         success |= bool(info["success"][0])
+        if robot:
+            max_qdot = max(max_qdot, float(env.unwrapped.agent.robot.get_qvel()[0, 4:11].abs().max()))
         if bool(term[0]) or bool(trunc[0]):
             break
-    return dict(success=success, length=length, ret=ret, opening=float(info["opening_frac"][0]))
+    out = dict(success=success, length=length, ret=ret, opening=float(info["opening_frac"][0]))
+    return out | (dict(max_qdot=max_qdot) if robot else {})
 
 
 def _print(variant, cfg, s, path) -> None:
