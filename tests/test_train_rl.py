@@ -94,3 +94,15 @@ def test_seeded_runs_repeat(tmp_path):
 ])
 def test_bad_options_fail_with_one_line(tmp_path, args, needle):
     assert_user_error(run_cli("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)
+
+
+def test_sac_robot_baseline_trains_and_is_evaluated_directly(tmp_path):
+    proc = _train(tmp_path, "--agent", "mobile_panda", "rl.workers=1")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    art = ArtifactStore(tmp_path).resolve("policy")
+    assert art.manifest["agent"] == "mobile_panda" and art.manifest["state_layout"] == "decoup-robot-state-v1"
+    ev = run_cli("eval", "preset=smoke", "--agent", "robot", f"outputs_dir={tmp_path}")
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    res = ArtifactStore(tmp_path).resolve("results")
+    assert res.manifest["variant"] == "sac-robot" and res.manifest["parents"]["policy"] == art.id
+    assert_user_error(run_cli("eval", "preset=smoke", "--agent", "ee", f"outputs_dir={tmp_path}"), "--agent robot")

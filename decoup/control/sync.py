@@ -171,7 +171,8 @@ class RobotTracker:
         log.pos_err_cm.append(pe)
         log.rot_err_deg.append(rerr)
         log.qdot_abs_max.append(float(np.abs(qd[N_BASE:]).max()))
-        log.at_limit.append(bool(np.any(np.abs(res.qdot) >= 0.99 * self.limit - 1e-9) and self.limit.max() > 0))
+        free = self.ctrl.limit > 0  # locked joints sit at their (zero) bound by construction: not counted
+        log.at_limit.append(bool(np.any(np.abs(res.qdot[free]) >= 0.99 * self.ctrl.limit[free])))
         log.sigma_min.append(float(np.linalg.svd(J[:, N_BASE:], compute_uv=False).min()))
         log.solve_s.append(res.solve_s)
         log.base_share.append(base_motion_share(J, res.qdot))
