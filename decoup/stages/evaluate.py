@@ -15,7 +15,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from decoup import config
+from decoup import config, threads
 from decoup.artifacts import ArtifactStore
 from decoup.errors import UserError
 from decoup.progress import progress
@@ -73,6 +73,7 @@ def _skill(cfg, float_env, store):
 def run(cfg) -> int:
     from decoup.control.sync import RobotTracker
 
+    threads.for_simulation()
     if cfg.eval.agent == "ee" and cfg.robot.locked_joints:
         raise UserError("robot.locked_joints needs eval.agent=robot", "drop robot.locked_joints or use --agent robot")
     store = ArtifactStore(config.outputs_dir(cfg))

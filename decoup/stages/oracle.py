@@ -15,7 +15,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from decoup import config
+from decoup import config, threads
 from decoup.artifacts import ArtifactStore
 from decoup.progress import progress
 from decoup.sim import catalog
@@ -51,6 +51,7 @@ def summarize(episodes: list[dict]) -> dict:
 
 
 def run(cfg) -> int:
+    threads.for_simulation()
     specs = catalog.select(cfg.cabinets)
     n_per = cfg.oracle.episodes_per_cabinet
     env = make_env(cfg, cabinets=specs)

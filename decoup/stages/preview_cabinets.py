@@ -8,7 +8,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 from rich.console import Console
 
-from decoup import config
+from decoup import config, threads
 from decoup.artifacts import ArtifactStore
 from decoup.progress import progress
 from decoup.sim import catalog
@@ -32,6 +32,7 @@ def frame_camera(env, spec) -> None:
 
 
 def run(cfg) -> int:
+    threads.for_simulation()
     import torch
 
     specs = catalog.select(cfg.cabinets)

@@ -31,6 +31,7 @@ from decoup.rl import evaluate, sac
 from decoup.rl.policy import KIND, SCHEMA_VERSION
 from decoup.sim import catalog
 from decoup.sim.state import LAYOUTS
+from decoup.threads import LEARNER_THREADS, SIM_THREADS, torch_threads
 from decoup.viz.plots import learning_curve
 
 AGENT_UIDS = {"floating_gripper": "decoup_floating_gripper", "mobile_panda": "decoup_mobile_panda"}
@@ -143,8 +144,9 @@ class Trainer:
                               loss_qvalue=float(out["loss_qvalue"].detach()))
 
     def evaluate(self, rates: dict) -> None:
-        eps = evaluate.run_episodes(self.eval_env, self.actor, self.cfg.rl.eval_episodes,
-                                    seed=10_000 + self.cfg.seed, max_steps=self.cfg.sim.max_episode_steps)
+        with torch_threads(SIM_THREADS):
+            eps = evaluate.run_episodes(self.eval_env, self.actor, self.cfg.rl.eval_episodes,
+                                        seed=10_000 + self.cfg.seed, max_steps=self.cfg.sim.max_episode_steps)
         ev = evaluate.summarize(eps)
         mean = lambda xs: float(np.mean(xs[-50:])) if xs else float("nan")  # noqa: E731
         c = self.counters
@@ -173,7 +175,9 @@ class Trainer:
         try:
             with progress("steps") as bar:
                 task = bar.add_task("train-rl", total=cfg.rl.total_steps, completed=c["env_steps"], status="")
+                torch.set_num_threads(SIM_THREADS)  # the collector simulates; updates below use the learner's threads
                 for data in collector:
+                    torch.set_num_threads(LEARNER_THREADS)
                     self.track_episodes(data, ep_ret)
                     flat = data.reshape(-1)
                     self.buffer.extend(flat.cpu())
@@ -195,7 +199,9 @@ class Trainer:
                     bar.update(task, completed=c["env_steps"], status=status)
                     if finished:
                         break
+                    torch.set_num_threads(SIM_THREADS)
         finally:
+            torch.set_num_threads(LEARNER_THREADS)
             collector.shutdown()  # also on errors: parallel env workers must not outlive the run
 
     def publish(self, store: ArtifactStore, layout) -> str:
