@@ -39,11 +39,16 @@ LOG_FIELDS = ["env_steps", "updates", "episodes", "wall_s", "train_success", "tr
               "eval_return", "eval_length", "alpha", "loss_actor", "loss_qvalue", "env_steps_per_s", "updates_per_s"]
 
 
+TRAINING_KEYS = ("seed", "device", "cabinets", "robot", "sim", "rl")  # what changes a training run
+
+
 def run_key(cfg) -> str:
-    """Runs with the same configuration share checkpoints, whatever their step budget or resume flag."""
-    d = config.to_dict(cfg)
-    d.pop("resume")
+    """Runs whose training configuration matches share checkpoints, whatever their step budget, resume flag or
+    the settings of other stages."""
+    full = config.to_dict(cfg)
+    d = {k: full[k] for k in TRAINING_KEYS}
     d["rl"].pop("total_steps")
+    d["robot"].pop("locked_joints", None)
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
 
 
