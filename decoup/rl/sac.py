@@ -32,7 +32,8 @@ def _env_factory(cfg, cabinets, agent, reward_shift):
     # Workers re-import decoup; the config travels as a plain container.
     from omegaconf import OmegaConf
 
-    return DrawerEnv(OmegaConf.create(cfg), agent=agent, cabinets=cabinets, reward_shift=reward_shift)
+    device = "cuda" if cfg["sim"]["backend"] == "physx_cuda" else "cpu"  # ManiSkill's tensors stay where they are
+    return DrawerEnv(OmegaConf.create(cfg), agent=agent, cabinets=cabinets, reward_shift=reward_shift, device=device)
 
 
 def make_train_env(cfg, cabinets):
