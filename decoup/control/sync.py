@@ -110,6 +110,9 @@ class StepLog:
                     lookahead_reachable=float(a["z"].mean()) if len(a["z"]) else float("nan"))
 
 
+VEL_MARGIN = 0.97  # the QP bounds commanded velocities at 97% of the limits: the PD drives overshoot a little
+
+
 class RobotTracker:
     """Drives the robot env from a skill acting in the floating env (both single-env, CPU)."""
 
@@ -121,7 +124,7 @@ class RobotTracker:
         self.kin = RobotKinematics()
         lim = self.re.robot_limits
         self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(7, float(lim["arm"]))]
-        self.ctrl = WholeBodyController(self.limit, controller, omega1, omega2, locked=locked)
+        self.ctrl = WholeBodyController(self.limit * VEL_MARGIN, controller, omega1, omega2, locked=locked)
         self.dt = 1.0 / self.re.control_freq
 
     def reset(self, seed: int, options: dict):
