@@ -111,6 +111,19 @@ class EvalConfig:
 
 
 @dataclass
+class CollectConfig:
+    """`decoup collect`: the robot follows the floating gripper; frames of point cloud + object state to MCAP."""
+
+    skill: str = "oracle"  # oracle | a policy artifact: run id, path or latest
+    noise: float = 0.1  # std of Gaussian exploration noise on the skill's normalized actions
+    episodes: int = 20
+    episodes_per_shard: int = 5
+    max_steps: int = 200  # frames per episode at most
+    controller: str = "qp"
+    workers: int = 1  # processes, one shard at a time each
+
+
+@dataclass
 class Config:
     preset_name: str = "quick"
     outputs_dir: str = "outputs"
@@ -123,6 +136,7 @@ class Config:
     oracle: OracleConfig = field(default_factory=OracleConfig)
     rl: RLConfig = field(default_factory=RLConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    collect: CollectConfig = field(default_factory=CollectConfig)
     resume: bool = False  # continue the last checkpoint of a run with the same configuration
 
 
@@ -141,11 +155,13 @@ CHOICES = {
     "eval.agent": ("ee", "robot"),
     "eval.state": ("truth",),
     "eval.controller": ("qp", "qp_uniform", "ik"),
+    "collect.controller": ("qp", "qp_uniform", "ik"),
 }
 POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_envs", "sim.max_episode_steps",
             "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
             "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
-            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.lookahead_k")
+            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.lookahead_k",
+            "collect.episodes", "collect.episodes_per_shard", "collect.max_steps", "collect.workers")
 
 
 def _register_schema() -> None:

@@ -15,3 +15,6 @@ rl:
 eval:
   episodes: 100
   seeds: [0, 1, 2]
+collect:
+  episodes: 1000
+  episodes_per_shard: 20

@@ -15,3 +15,6 @@ rl:
 eval:
   episodes: 10
   seeds: [0]
+collect:
+  episodes: 20
+  episodes_per_shard: 5

@@ -19,3 +19,8 @@ rl:
 eval:
   episodes: 1
   seeds: [0]
+collect:
+  episodes: 2
+  episodes_per_shard: 1
+  max_steps: 6
+  controller: qp_uniform

@@ -137,6 +137,20 @@ EVAL_FLAGS: list[Flag] = [
 ]
 
 
+def cmd_collect(args):
+    from decoup.stages import collect
+
+    return collect.run(_load(args))
+
+
+COLLECT_FLAGS: list[Flag] = [
+    ("--skill", "collect.skill", "oracle | a policy artifact (run id, path, latest)"),
+    ("--episodes", "collect.episodes", "episodes to record"),
+    ("--workers", "collect.workers", "processes, one shard at a time each"),
+    ("--resume", "resume", "true: keep the complete shards of a killed run"),
+]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="decoup",
@@ -183,6 +197,12 @@ def build_parser() -> argparse.ArgumentParser:
                  "cabinets of the split. With --agent robot the mobile Panda tracks the floating gripper through "
                  "the whole-body QP (--controller); per-episode records and aggregates with 95% confidence "
                  "intervals go to a 'results' artifact.", COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, cmd_eval)
+    _add_command(sub, "collect", "record point-cloud / object-state frames of the robot following the skill (MCAP)",
+                 "The mobile Panda follows the floating gripper (the skill plus collect.noise exploration noise) on "
+                 "cabinets of the split from randomized start poses. Each step pairs the fused 1200-point cloud "
+                 "of its body cameras (xyz, rgb, masks) with the ground-truth object state; frames go to MCAP "
+                 "shards (foxglove.PointCloud, foxglove.FrameTransform, state JSON) in a 'dataset' artifact.",
+                 COMMON_FLAGS + CABINET_FLAGS[:3] + COLLECT_FLAGS, cmd_collect)
     return parser
 
 

@@ -1,0 +1,221 @@
+"""`decoup collect`: the mobile Panda follows the floating gripper (a skill with exploration noise: the oracle or
+a policy artifact) on cabinets of the split, from randomized start poses; every robot step is a frame pairing
+the fused 1200-point cloud of its body cameras with the ground-truth object state s_o.
+
+Episodes are grouped into MCAP shards (decoup/viz/mcap_io.py) under <outputs_dir>/collect/.work/<key>/. A shard
+is written to a `.tmp` file and renamed when complete; `resume=true` keeps the complete shards of a killed run
+and redoes the partial one. The finished set is published as a `dataset` artifact (shards, frame counts,
+sha256 in the manifest).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from pathlib import Path
+
+import torch
+from rich.console import Console
+
+from decoup import config, threads
+from decoup.artifacts import ArtifactStore
+from decoup.errors import UserError
+from decoup.progress import progress
+from decoup.sim.state import DYNAMIC, LAYOUT, OBJECT_FIELDS, STATIC
+
+KIND = "dataset"
+SCHEMA_VERSION = 1
+STATE_FIELDS = tuple(name for name, _ in OBJECT_FIELDS)
+COLLECT_KEYS = ("seed", "cabinets", "robot", "sim", "collect")
+
+
+class NoisyDriver:
+    """Adds seeded Gaussian noise to a skill's actions; the noise generator is part of the look-ahead state."""
+
+    def __init__(self, driver, std: float, seed: int):
+        self.driver, self.std = driver, std
+        self.gen = torch.Generator().manual_seed(seed)
+
+    def act(self, env, obs):
+        a = self.driver.act(env, obs)
+        if self.std > 0:
+            a = (a + self.std * torch.randn(a.shape, generator=self.gen)).clamp(-1, 1)
+        return a
+
+    def reset(self):
+        self.driver.reset()
+
+    def get_state(self):
+        return self.driver.get_state(), self.gen.get_state()
+
+    def set_state(self, state):
+        self.driver.set_state(state[0])
+        self.gen.set_state(state[1])
+
+
+def run_key(cfg) -> str:
+    full = config.to_dict(cfg)
+    d = {k: full[k] for k in COLLECT_KEYS}
+    d["collect"].pop("workers")
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def shard_plan(cfg) -> list[list[int]]:
+    n, per = cfg.collect.episodes, cfg.collect.episodes_per_shard
+    return [list(range(s, min(s + per, n))) for s in range(0, n, per)]
+
+
+class ShardMaker:
+    """Builds the two worlds once and writes shards of episodes."""
+
+    def __init__(self, cfg, store_root: Path):
+        from decoup.control.sync import OracleDriver, PolicyDriver, RobotTracker
+        from decoup.rl import policy as policy_mod
+        from decoup.sim import catalog
+        from decoup.sim.env import make_env
+        from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
+        from decoup.sim.oracle import Oracle
+
+        threads.for_simulation()
+        self.cfg = cfg
+        self.specs = catalog.select(cfg.cabinets)
+        self.fe = make_env(cfg, cabinets=self.specs)
+        self.re = make_env(cfg, agent="mobile_panda", obs_mode="pointcloud", cabinets=self.specs)
+        if cfg.collect.skill == "oracle":
+            base = OracleDriver(Oracle(self.fe))
+        else:
+            base = PolicyDriver(policy_mod.load(ArtifactStore(store_root), cfg.collect.skill, layout=LAYOUT.version))
+        self.driver = NoisyDriver(base, cfg.collect.noise, cfg.seed)
+        joints = BASE_JOINTS + ARM_JOINTS
+        self.tracker = RobotTracker(self.fe, self.re, self.driver, cfg.collect.controller,
+                                    locked=[joints.index(j) for j in cfg.robot.locked_joints])
+
+    def write(self, path: Path, episodes: list[int], on_frame=None) -> dict:
+        from decoup.viz.mcap_io import ShardWriter
+
+        cfg, dt_ns = self.cfg, int(1e9 / self.re.unwrapped.control_freq)
+        info = dict(file=path.name, episodes=len(episodes), frames=0)
+        with ShardWriter(path, LAYOUT, STATE_FIELDS) as w:
+            for e in episodes:
+                seed = cfg.seed * 1_000_003 + e
+                ci = e % len(self.specs)
+                self.driver.gen.manual_seed(seed)
+                obs, _ = self.tracker.reset(seed, dict(reconfigure=True, cabinet_index=ci))
+                frames, success = 0, False
+                for t in range(cfg.collect.max_steps):
+                    obs, _, term, trunc, step_info = self.tracker.step()
+                    self._frame(w, e, t, (e * 1000 + t) * dt_ns, obs)
+                    frames += 1
+                    success |= bool(step_info["success"][0])
+                    if on_frame:
+                        on_frame()
+                    if bool(term[0]) or bool(trunc[0]):
+                        break
+                u = self.re.unwrapped
+                w.add_episode(e, dict(cabinet=self.specs[ci].id, seed=seed, split=cfg.cabinets.split,
+                                      drawer=u.target_index[0], frames=frames, success=success,
+                                      skill=cfg.collect.skill))
+                info["frames"] += frames
+        return info
+
+    def _frame(self, w, episode, step, t_ns, obs) -> None:
+        from decoup.sim.state import ROBOT_LAYOUT
+
+        pc = obs["pointcloud"]
+        state = ROBOT_LAYOUT.unpack(obs["extra"]["state"][0])
+        p_r, R_r = self.re.unwrapped.hand_pose()
+        p_f, R_f = self.fe.unwrapped.hand_pose()
+        q_r = self.re.unwrapped.agent.hand.pose.q[0]
+        q_f = self.fe.unwrapped.agent.hand.pose.q[0]
+        w.write_frame(t_ns, episode, step, pc["xyz"][0].numpy(), pc["rgb"][0].numpy(), pc["mask"][0].numpy(),
+                      {k: state[k].numpy() for k in STATE_FIELDS}, (p_r[0].numpy(), q_r.numpy()),
+                      (p_f[0].numpy(), q_f.numpy()))
+
+    def close(self):
+        self.fe.close()
+        self.re.close()
+
+
+def _worker(args):
+    cfg_dict, root, path, episodes = args
+    from omegaconf import OmegaConf
+
+    maker = ShardMaker(OmegaConf.create(cfg_dict), Path(root))
+    try:
+        return maker.write(Path(path), episodes)
+    finally:
+        maker.close()
+
+
+def run(cfg) -> int:
+    if cfg.cabinets.split == "all":
+        raise UserError("collect needs cabinets.split=train (vision training) or test (evaluation-only data)",
+                        "pass --split train or --split test")
+    console = Console(stderr=True)
+    store = ArtifactStore(config.outputs_dir(cfg))
+    if cfg.collect.skill != "oracle":  # fail before any work when the skill is missing or incompatible
+        from decoup.rl import policy as policy_mod
+
+        policy_mod.load(store, cfg.collect.skill, layout=LAYOUT.version)
+    work = store.root / "collect" / ".work" / run_key(cfg)
+    if work.exists() and not cfg.resume:
+        shutil.rmtree(work)
+    work.mkdir(parents=True, exist_ok=True)
+    for stale in work.glob("*.tmp"):  # a killed run's partial shard
+        stale.unlink()
+    plan = shard_plan(cfg)
+    paths = [work / f"shard-{i:04d}.mcap" for i in range(len(plan))]
+    todo = [i for i, p in enumerate(paths) if not p.exists()]
+    if len(todo) < len(plan):
+        console.print(f"resuming: {len(plan) - len(todo)} of {len(plan)} shards complete in {work}")
+    t0 = time.time()
+    budget = sum(len(plan[i]) for i in todo) * cfg.collect.max_steps
+    with progress("frames") as bar:
+        task = bar.add_task("collect", total=budget, status=f"{len(todo)} shards to write")
+        if cfg.collect.workers <= 1:
+            maker = ShardMaker(cfg, store.root)
+            try:
+                for n, i in enumerate(todo):
+                    maker.write(paths[i], plan[i], on_frame=lambda: bar.advance(task))
+                    bar.update(task, status=f"shard {n + 1}/{len(todo)}")
+            finally:
+                maker.close()
+        else:
+            import multiprocessing as mp
+
+            jobs = [(config.to_dict(cfg), str(store.root), str(paths[i]), plan[i]) for i in todo]
+            with mp.get_context("spawn").Pool(cfg.collect.workers) as pool:
+                for n, info in enumerate(pool.imap_unordered(_worker, jobs)):
+                    bar.update(task, advance=info["frames"], status=f"shard {n + 1}/{len(todo)}")
+    return _publish(cfg, store, paths, plan, time.time() - t0, work)
+
+
+def _publish(cfg, store, paths, plan, wall, work) -> int:
+    from decoup.viz.mcap_io import shard_metadata
+
+    shards, frames, successes = [], 0, 0
+    for path, eps in zip(paths, plan):
+        meta = shard_metadata(path)
+        n = int(meta["shard"]["frames"])
+        shards.append(dict(file=path.name, episodes=eps, frames=n))
+        frames += n
+        successes += sum(m.get("success") == "True" for k, m in meta.items() if k.startswith("episode-"))
+    parents = {}
+    if cfg.collect.skill != "oracle":
+        parents["policy"] = store.resolve("policy", cfg.collect.skill, verify=False).id
+    with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
+        for path in paths:
+            shutil.move(str(path), w.dir / path.name)
+        (w.dir / "info.json").write_text(json.dumps(dict(
+            shards=shards, frames=frames, episodes=cfg.collect.episodes, split=cfg.cabinets.split,
+            state_fields=list(STATE_FIELDS), static=list(STATIC), dynamic=list(DYNAMIC), points=1200), indent=1))
+        w.metrics.update(frames=frames, episodes=cfg.collect.episodes, success_rate=successes / cfg.collect.episodes,
+                         wall_s=round(wall, 1), frames_per_s_wall=round(frames / max(wall, 1e-6), 2))
+        w.extra.update(state_layout=LAYOUT.version, split=cfg.cabinets.split, frames=frames)
+    shutil.rmtree(work, ignore_errors=True)
+    Console().print(f"dataset: {store.root / KIND / w.run_id}  ({frames} frames, {cfg.collect.episodes} episodes, "
+                    f"{len(shards)} shards, skill success {successes / cfg.collect.episodes:.2f})")
+    return 0
+

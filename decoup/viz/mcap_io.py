@@ -1,0 +1,161 @@
+"""MCAP shards of robot frames, in schemas Foxglove renders: the fused point cloud as `foxglove.PointCloud`
+(x, y, z float32, r, g, b, a uint8, three mask bytes), the robot's hand and the floating gripper's hand as
+`foxglove.FrameTransform`, and the object state as a JSON-schema message whose fields are the named slices of
+the state layout. JSON encoding throughout (bytes as base64), so any MCAP reader can decode it.
+
+Writing goes to `<name>.tmp` and is renamed when the shard is finished: a shard file without `.tmp` is complete.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+FLOAT32, UINT8 = 7, 1  # foxglove.NumericType
+POINT_FIELDS = [("x", 0, FLOAT32), ("y", 4, FLOAT32), ("z", 8, FLOAT32), ("red", 12, UINT8), ("green", 13, UINT8),
+                ("blue", 14, UINT8), ("alpha", 15, UINT8), ("mask_handle", 16, UINT8), ("mask_drawer", 17, UINT8),
+                ("mask_robot", 18, UINT8)]
+POINT_STRIDE = 19
+POINT_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgba", "u1", 4), ("mask", "u1", 3)])
+
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
+POINTCLOUD_SCHEMA = {
+    "title": "foxglove.PointCloud", "type": "object",
+    "properties": {
+        "timestamp": _TIME, "frame_id": {"type": "string"},
+        "pose": {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}},
+        "point_stride": {"type": "integer"},
+        "fields": {"type": "array", "items": {"type": "object", "properties": {
+            "name": {"type": "string"}, "offset": {"type": "integer"}, "type": {"type": "integer"}}}},
+        "data": {"type": "string", "contentEncoding": "base64"},
+    },
+}
+FRAME_TRANSFORM_SCHEMA = {
+    "title": "foxglove.FrameTransform", "type": "object",
+    "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+                   "translation": _VEC3, "rotation": _QUAT},
+}
+
+
+def state_schema(layout, fields: tuple[str, ...]) -> dict:
+    sizes = dict(layout.fields)
+    return {"title": f"decoup.ObjectState ({layout.version})", "type": "object",
+            "properties": {"timestamp": _TIME, "episode": {"type": "integer"}, "step": {"type": "integer"},
+                           **{f: {"type": "array", "items": {"type": "number"}, "minItems": sizes[f],
+                                  "maxItems": sizes[f]} for f in fields}}}
+
+
+def _time(t_ns: int) -> dict:
+    return {"sec": int(t_ns // 1_000_000_000), "nsec": int(t_ns % 1_000_000_000)}
+
+
+def encode_points(xyz: np.ndarray, rgb: np.ndarray, mask: np.ndarray) -> bytes:
+    pts = np.zeros(len(xyz), dtype=POINT_DTYPE)
+    pts["x"], pts["y"], pts["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    pts["rgba"][:, :3] = np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    pts["rgba"][:, 3] = 255
+    pts["mask"] = mask.astype(np.uint8)
+    return pts.tobytes()
+
+
+def decode_points(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    pts = np.frombuffer(data, dtype=POINT_DTYPE)
+    xyz = np.stack([pts["x"], pts["y"], pts["z"]], 1)
+    return xyz, pts["rgba"][:, :3].astype(np.float32) / 255.0, pts["mask"].astype(bool)
+
+
+def _transform(t_ns, parent, child, p, q_wxyz) -> dict:
+    return {"timestamp": _time(t_ns), "parent_frame_id": parent, "child_frame_id": child,
+            "translation": dict(zip("xyz", map(float, p))),
+            "rotation": {"x": float(q_wxyz[1]), "y": float(q_wxyz[2]), "z": float(q_wxyz[3]), "w": float(q_wxyz[0])}}
+
+
+class ShardWriter:
+    """One MCAP shard: frames of whole episodes. Use as a context manager; it is complete only on clean exit."""
+
+    def __init__(self, path: Path, layout, state_fields: tuple[str, ...]):
+        from mcap.writer import Writer
+
+        self.path, self.tmp = Path(path), Path(f"{path}.tmp")
+        self.fields = state_fields
+        self._f = open(self.tmp, "wb")
+        self.w = Writer(self._f)
+        self.w.start(profile="", library="decoup")
+        js = lambda s: json.dumps(s).encode()  # noqa: E731
+        pc = self.w.register_schema("foxglove.PointCloud", "jsonschema", js(POINTCLOUD_SCHEMA))
+        tf = self.w.register_schema("foxglove.FrameTransform", "jsonschema", js(FRAME_TRANSFORM_SCHEMA))
+        st = self.w.register_schema("decoup.ObjectState", "jsonschema", js(state_schema(layout, state_fields)))
+        self.ch = dict(points=self.w.register_channel("/robot/points", "json", pc),
+                       tf=self.w.register_channel("/tf", "json", tf),
+                       state=self.w.register_channel("/object_state", "json", st))
+        self.frames = 0
+        self.seq = 0
+
+    def _add(self, channel: str, t_ns: int, msg: dict) -> None:
+        self.w.add_message(self.ch[channel], log_time=t_ns, publish_time=t_ns, sequence=self.seq,
+                           data=json.dumps(msg).encode())
+        self.seq += 1
+
+    def write_frame(self, t_ns: int, episode: int, step: int, xyz, rgb, mask, state: dict, robot_hand, gripper_hand):
+        """robot_hand / gripper_hand: (position [3], quaternion wxyz [4]) in the world frame."""
+        self._add("points", t_ns, {
+            "timestamp": _time(t_ns), "frame_id": "world",
+            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+            "point_stride": POINT_STRIDE, "fields": [dict(name=n, offset=o, type=t) for n, o, t in POINT_FIELDS],
+            "data": base64.b64encode(encode_points(xyz, rgb, mask)).decode()})
+        self._add("tf", t_ns, _transform(t_ns, "world", "robot_hand", *robot_hand))
+        self._add("tf", t_ns, _transform(t_ns, "world", "floating_gripper", *gripper_hand))
+        self._add("state", t_ns, {"timestamp": _time(t_ns), "episode": episode, "step": step,
+                                  **{k: [float(x) for x in np.ravel(state[k])] for k in self.fields}})
+        self.frames += 1
+
+    def add_episode(self, episode: int, meta: dict) -> None:
+        self.w.add_metadata(f"episode-{episode:06d}", {k: str(v) for k, v in meta.items()})
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.w.add_metadata("shard", {"frames": str(self.frames)})
+            self.w.finish()
+        self._f.flush()
+        os.fsync(self._f.fileno())
+        self._f.close()
+        if exc_type is None:
+            os.replace(self.tmp, self.path)
+        else:
+            self.tmp.unlink(missing_ok=True)
+        return False
+
+
+def read_frames(path: Path) -> Iterator[dict]:
+    """Frames of a shard in order: {t_ns, episode, step, xyz, rgb, mask, state: {field: array}}."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        points = None
+        for schema, channel, message in make_reader(f).iter_messages():
+            msg = json.loads(message.data)
+            if channel.topic == "/robot/points":
+                points = decode_points(base64.b64decode(msg["data"]))
+            elif channel.topic == "/object_state":
+                state = {k: np.asarray(v, dtype=np.float32) for k, v in msg.items()
+                         if k not in ("timestamp", "episode", "step")}
+                xyz, rgb, mask = points
+                yield dict(t_ns=message.log_time, episode=msg["episode"], step=msg["step"], xyz=xyz, rgb=rgb,
+                           mask=mask, state=state)
+
+
+def shard_metadata(path: Path) -> dict[str, dict]:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}

@@ -1,0 +1,77 @@
+"""decoup collect: MCAP shards that read back with their schemas and declared frame counts; resume keeps
+complete shards and redoes a partial one."""
+
+import json
+
+import pytest
+
+from decoup import config
+from decoup.artifacts import ArtifactStore
+from decoup.stages.collect import STATE_FIELDS, ShardMaker, run_key, shard_plan
+from decoup.viz.mcap_io import read_frames, shard_metadata
+from tests.conftest import assert_user_error, run_cli
+
+pytestmark = pytest.mark.sim
+
+
+def _episodes_in(art):
+    eps = []
+    for shard in json.loads(art.file("info.json").read_text())["shards"]:
+        eps += [f["episode"] for f in read_frames(art.file(shard["file"])) if f["step"] == 0]
+    return eps
+
+
+def test_smoke_collect_writes_mcap_that_reads_back(tmp_path):
+    from mcap.reader import make_reader
+
+    proc = run_cli("collect", "preset=smoke", f"outputs_dir={tmp_path}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    art = ArtifactStore(tmp_path).resolve("dataset")
+    info = json.loads(art.file("info.json").read_text())
+    assert art.manifest["metrics"]["frames"] == info["frames"] == sum(s["frames"] for s in info["shards"])
+    total = 0
+    for shard in info["shards"]:
+        path = art.file(shard["file"])
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+        schemas = {s.name: json.loads(s.data) for s in summary.schemas.values()}
+        assert set(schemas) == {"foxglove.PointCloud", "foxglove.FrameTransform", "decoup.ObjectState"}
+        assert all(s.encoding == "jsonschema" for s in summary.schemas.values())
+        counts = {c.topic: summary.statistics.channel_message_counts[i] for i, c in summary.channels.items()}
+        assert counts["/robot/points"] == counts["/object_state"] == shard["frames"] == counts["/tf"] // 2
+        frames = list(read_frames(path))
+        assert len(frames) == shard["frames"] == int(shard_metadata(path)["shard"]["frames"])
+        for fr in frames:
+            assert fr["xyz"].shape == (1200, 3) and fr["mask"].shape == (1200, 3)
+            assert set(fr["state"]) == set(STATE_FIELDS)
+            assert set(schemas["decoup.ObjectState"]["properties"]) >= set(STATE_FIELDS)
+        total += len(frames)
+    assert total == info["frames"] and sorted(set(_episodes_in(art))) == [0, 1]
+    assert art.manifest["state_layout"] == "decoup-state-v1"
+
+
+def test_resume_keeps_complete_shards_and_redoes_the_partial_one(tmp_path):
+    args = ["preset=smoke", f"outputs_dir={tmp_path}"]
+    cfg = config.load(args)
+    work = tmp_path / "collect" / ".work" / run_key(cfg)
+    work.mkdir(parents=True)
+    maker = ShardMaker(cfg, tmp_path)  # what a killed run leaves: shard 0 complete, shard 1 half written
+    try:
+        maker.write(work / "shard-0000.mcap", shard_plan(cfg)[0])
+    finally:
+        maker.close()
+    (work / "shard-0001.mcap.tmp").write_bytes(b"\x89MCAP0\r\n half a shard")
+    first = (work / "shard-0000.mcap").read_bytes()
+    proc = run_cli("collect", *args, "resume=true")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "resuming: 1 of 2 shards complete" in proc.stderr
+    art = ArtifactStore(tmp_path).resolve("dataset")
+    assert art.file("shard-0000.mcap").read_bytes() == first  # kept, not redone
+    assert sorted(_episodes_in(art)) == [0, 1]  # each episode once, none partial
+    assert not list(art.path.glob("*.tmp"))
+
+
+def test_collect_errors(tmp_path):
+    assert_user_error(run_cli("collect", "preset=smoke", "--split", "all", f"outputs_dir={tmp_path}"), "split")
+    assert_user_error(run_cli("collect", "preset=smoke", "--skill", "latest", f"outputs_dir={tmp_path}"),
+                      "decoup train-rl")
