@@ -38,6 +38,7 @@ PRODUCERS: dict[str, str] = {
     "policy": "decoup train-rl",
     "results": "decoup eval",
     "dataset": "decoup collect",
+    "vision": "decoup train-vision",
 }
 
 

@@ -124,6 +124,21 @@ class CollectConfig:
 
 
 @dataclass
+class VisionConfig:
+    """`decoup train-vision`: static and dynamic PointNet ensembles."""
+
+    dataset: str = "latest"  # the dataset artifact to train on
+    test_dataset: str = ""  # optional held-out dataset artifact (e.g. collected with --split test)
+    members: int = 3
+    epochs: int = 30
+    batch_size: int = 64
+    lr: float = 1e-3
+    val_fraction: float = 0.2  # of episodes
+    patience: int = 5
+    width: list[int] = field(default_factory=lambda: [64, 128, 256])
+
+
+@dataclass
 class Config:
     preset_name: str = "quick"
     outputs_dir: str = "outputs"
@@ -137,6 +152,7 @@ class Config:
     rl: RLConfig = field(default_factory=RLConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     collect: CollectConfig = field(default_factory=CollectConfig)
+    vision: VisionConfig = field(default_factory=VisionConfig)
     resume: bool = False  # continue the last checkpoint of a run with the same configuration
 
 
@@ -161,7 +177,8 @@ POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_
             "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
             "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
             "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.lookahead_k",
-            "collect.episodes", "collect.episodes_per_shard", "collect.max_steps", "collect.workers")
+            "collect.episodes", "collect.episodes_per_shard", "collect.max_steps", "collect.workers",
+            "vision.members", "vision.epochs", "vision.batch_size", "vision.lr", "vision.patience")
 
 
 def _register_schema() -> None:

@@ -18,3 +18,6 @@ eval:
 collect:
   episodes: 1000
   episodes_per_shard: 20
+vision:
+  members: 5
+  epochs: 100

@@ -18,3 +18,6 @@ eval:
 collect:
   episodes: 20
   episodes_per_shard: 5
+vision:
+  members: 3
+  epochs: 30

@@ -24,3 +24,8 @@ collect:
   episodes_per_shard: 1
   max_steps: 6
   controller: qp_uniform
+vision:
+  members: 2
+  epochs: 2
+  batch_size: 4
+  width: [16, 32]

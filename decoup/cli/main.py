@@ -151,6 +151,20 @@ COLLECT_FLAGS: list[Flag] = [
 ]
 
 
+def cmd_train_vision(args):
+    from decoup.stages import train_vision
+
+    return train_vision.run(_load(args))
+
+
+VISION_FLAGS: list[Flag] = [
+    ("--dataset", "vision.dataset", "dataset artifact to train on (run id, path, latest)"),
+    ("--test-dataset", "vision.test_dataset", "held-out dataset artifact for the metrics"),
+    ("--members", "vision.members", "PointNets per ensemble"),
+    ("--epochs", "vision.epochs", "training epochs per member (early stopping on validation loss)"),
+]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(
         prog="decoup",
@@ -203,6 +217,11 @@ def build_parser() -> argparse.ArgumentParser:
                  "of its body cameras (xyz, rgb, masks) with the ground-truth object state; frames go to MCAP "
                  "shards (foxglove.PointCloud, foxglove.FrameTransform, state JSON) in a 'dataset' artifact.",
                  COMMON_FLAGS + CABINET_FLAGS[:3] + COLLECT_FLAGS, cmd_collect)
+    _add_command(sub, "train-vision", "train the static and dynamic PointNet ensembles on a collected dataset",
+                 "Two ensembles of PointNets on a 'dataset' artifact: static object state (cabinet pose, fully-open "
+                 "poses, travel) and dynamic state (link and handle poses, opening). Validation split by episode, "
+                 "early stopping; handle position / opening / orientation errors per member and for the ensemble "
+                 "mean, and the ensemble spread; a 'vision' artifact.", COMMON_FLAGS + VISION_FLAGS, cmd_train_vision)
     return parser
 
 

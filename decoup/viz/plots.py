@@ -57,3 +57,21 @@ def learning_curve(rows: list[dict], path: Path, title: str = "") -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def loss_curves(rows: list[dict], path: Path) -> None:
+    """Train (dashed) and validation (solid) L2 loss per epoch, per ensemble member."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
+    for ax, name in zip(axes, ("static", "dynamic")):
+        for m in sorted({r["member"] for r in rows if r["ensemble"] == name}):
+            rr = [r for r in rows if r["ensemble"] == name and r["member"] == m]
+            line, = ax.plot([r["epoch"] for r in rr], [r["val"] for r in rr], label=f"member {m} val")
+            ax.plot([r["epoch"] for r in rr], [r["train"] for r in rr], "--", color=line.get_color(), alpha=0.6)
+        ax.set_title(f"{name} ensemble")
+        ax.set_xlabel("epoch")
+        ax.set_yscale("log")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("L2 loss (normalized targets)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

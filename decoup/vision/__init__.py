@@ -1,0 +1,1 @@
+"""Vision: PointNet ensembles that turn point clouds into object state."""

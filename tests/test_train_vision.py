@@ -1,0 +1,41 @@
+"""train-vision on a smoke dataset: an artifact whose predictions have the declared layout; other layouts refused."""
+
+import json
+
+import pytest
+import torch
+
+from decoup.artifacts import ArtifactStore
+from decoup.errors import UserError
+from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
+from decoup.stages import train_vision
+from tests.conftest import assert_user_error, run_cli
+
+pytestmark = pytest.mark.sim
+
+
+def test_smoke_vision_artifact_predicts_the_declared_layout(tmp_path):
+    assert_user_error(run_cli("train-vision", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup collect")
+    assert run_cli("collect", "preset=smoke", f"outputs_dir={tmp_path}").returncode == 0
+    proc = run_cli("train-vision", "preset=smoke", f"outputs_dir={tmp_path}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    store = ArtifactStore(tmp_path)
+    art = store.resolve("vision")
+    assert art.manifest["state_layout"] == LAYOUT.version
+    assert art.manifest["parents"]["dataset"] == store.resolve("dataset").id
+    assert art.manifest["static_fields"] == list(STATIC) and art.manifest["dynamic_fields"] == list(DYNAMIC)
+    metrics = json.loads(art.file("metrics.json").read_text())
+    assert len(metrics["members"]) == 2 and "handle_pos_err_cm_median" in metrics["ensemble"]
+    sizes = dict(LAYOUT.fields)
+    ens = train_vision.load(store)
+    pts = torch.rand(3, 1200, 9)
+    mean, spread, members = ens["dynamic"].predict(pts)
+    assert mean.shape == (3, sum(sizes[f] for f in DYNAMIC)) and members.shape[0] == 2
+    assert ens["static"].predict(pts)[0].shape == (3, sum(sizes[f] for f in STATIC))
+    assert list((tmp_path / "cache").glob("vision-*.pt"))  # decoded once, cached
+    # An artifact that predicts another layout is refused with one line.
+    m = json.loads((art.path / "manifest.json").read_text())
+    m["state_layout"] = "decoup-state-v0"
+    (art.path / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(UserError, match="state_layout"):
+        train_vision.load(store)
