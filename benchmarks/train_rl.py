@@ -24,6 +24,7 @@ from decoup import config
 from decoup.rl import sac
 from decoup.sim import catalog
 from decoup.stages.train_rl import Trainer
+from decoup.threads import SIM_THREADS, torch_threads
 
 
 # ---- plain PyTorch SAC (the reference) ----------------------------------------------------------------------
@@ -97,7 +98,15 @@ def bench_updates(cfg, specs, n_updates: int, rounds: int) -> dict:
     data = fill(trainer, 20_000)
     plain = PlainSAC(trainer.obs_dim, trainer.act_dim, list(cfg.rl.hidden), cfg.rl.lr, cfg.rl.gamma, cfg.rl.tau)
     bs = cfg.rl.batch_size
-    ours, ref = [], []
+    ours, ref, novmap = [], [], []
+    # The same update with SACLoss's vmap over the Q networks replaced by a loop (deactivate_vmap=True).
+    alt = Trainer.__new__(Trainer)
+    alt.__dict__.update(trainer.__dict__)
+    alt.counters = dict(trainer.counters)
+    alt.loss, alt.target = sac.make_loss(cfg, trainer.actor, sac.make_qvalue(trainer.obs_dim, trainer.act_dim,
+                                                                          cfg.rl.hidden, "cpu"), trainer.act_dim,
+                                         deactivate_vmap=True)
+    alt.optims = sac.make_optimizers(cfg, alt.loss)
     for _ in range(rounds):
         t = time.perf_counter()
         for _ in range(n_updates):
@@ -105,13 +114,18 @@ def bench_updates(cfg, specs, n_updates: int, rounds: int) -> dict:
         ours.append(n_updates / (time.perf_counter() - t))
         t = time.perf_counter()
         for _ in range(n_updates):
+            alt.update()
+        novmap.append(n_updates / (time.perf_counter() - t))
+        t = time.perf_counter()
+        for _ in range(n_updates):
             idx = torch.randint(0, 20_000, (bs,))
             plain.update(data["obs"][idx], data["act"][idx], data["rew"][idx], data["next_obs"][idx], data["term"][idx])
         ref.append(n_updates / (time.perf_counter() - t))
     trainer.eval_env.close()
-    ours_m, ref_m = sorted(ours)[rounds // 2], sorted(ref)[rounds // 2]
+    ours_m, ref_m, nv_m = (sorted(x)[rounds // 2] for x in (ours, ref, novmap))
     return dict(train_rl_updates_per_s=round(ours_m, 1), plain_updates_per_s=round(ref_m, 1),
-                ratio=round(ours_m / ref_m, 3))
+                ratio=round(ours_m / ref_m, 3), no_vmap_updates_per_s=round(nv_m, 1),
+                no_vmap_ratio=round(nv_m / ref_m, 3))
 
 
 def bench_collection(cfg, specs, steps: int) -> dict:
@@ -165,7 +179,9 @@ def main():
     up = bench_updates(cfg, specs, args.updates, args.rounds)
     print(json.dumps(dict(updates=up, hidden=list(cfg.rl.hidden), batch=cfg.rl.batch_size,
                           threads=torch.get_num_threads())), flush=True)
-    print(json.dumps(dict(collection=bench_collection(cfg, specs, args.steps))), flush=True)
+    with torch_threads(SIM_THREADS):  # as train-rl collects: one torch thread for the simulator, both sides
+        print(json.dumps(dict(collection=bench_collection(cfg, specs, args.steps), sim_threads=SIM_THREADS)),
+              flush=True)
 
 
 if __name__ == "__main__":

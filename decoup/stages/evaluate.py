@@ -53,33 +53,34 @@ def aggregate(episodes: list[dict], seeds: list[int]) -> dict:
     return out
 
 
-def _skill(cfg, float_env, store):
-    """The driver and what it is: 'oracle', or a policy artifact for the floating gripper or the robot."""
-    from decoup.control.sync import OracleDriver, PolicyDriver
+def _load_policy(cfg, store):
+    """(policy, id, agent) of the configured policy artifact, or (None, 'oracle', 'floating_gripper'). Runs before
+    any environment is built, so a missing or incompatible artifact fails at once."""
     from decoup.rl import policy as policy_mod
-    from decoup.sim.oracle import Oracle
 
     if cfg.eval.policy == "oracle":
-        return OracleDriver(Oracle(float_env)), "oracle", "floating_gripper"
+        return None, "oracle", "floating_gripper"
     art = store.resolve(policy_mod.KIND, cfg.eval.policy, schema_version=policy_mod.SCHEMA_VERSION)
     agent = art.manifest.get("agent", "floating_gripper")
     layout = ROBOT_LAYOUT if agent == "mobile_panda" else LAYOUT
     pol = policy_mod.load(store, str(art.path), layout=layout.version)
     if agent == "mobile_panda" and cfg.eval.agent != "robot":
         raise UserError(f"policy {art.id} controls the robot directly (SAC-robot)", "evaluate it with --agent robot")
-    return PolicyDriver(pol), art.id, agent
+    return pol, art.id, agent
 
 
 def run(cfg) -> int:
-    from decoup.control.sync import RobotTracker
+    from decoup.control.sync import OracleDriver, PolicyDriver, RobotTracker
+    from decoup.sim.oracle import Oracle
 
     threads.for_simulation()
     if cfg.eval.agent == "ee" and cfg.robot.locked_joints:
         raise UserError("robot.locked_joints needs eval.agent=robot", "drop robot.locked_joints or use --agent robot")
     store = ArtifactStore(config.outputs_dir(cfg))
     specs = catalog.select(cfg.cabinets)
+    pol, policy_ref, policy_agent = _load_policy(cfg, store)
     float_env = make_env(cfg, cabinets=specs)
-    driver, policy_ref, policy_agent = _skill(cfg, float_env, store)
+    driver = OracleDriver(Oracle(float_env)) if pol is None else PolicyDriver(pol)
     tracker, direct_env = None, float_env
     if policy_agent == "mobile_panda":  # SAC-robot: the policy drives the robot's joints itself
         float_env.close()
