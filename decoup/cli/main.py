@@ -77,6 +77,15 @@ def _load(args: argparse.Namespace):
 
 
 # ---- commands ------------------------------------------------------------------------------------------
+def stage(name: str) -> Callable:
+    """The command for a pipeline stage: compose the config, call decoup.stages.<name>.run(cfg)."""
+    def run(args):
+        import importlib
+
+        return importlib.import_module(f"decoup.stages.{name}").run(_load(args))
+
+    return run
+
 def cmd_doctor(args):
     from decoup import doctor
 
@@ -96,36 +105,12 @@ def cmd_cabinets_list(args):
     return catalog.print_list(_load(args))
 
 
-def cmd_cabinets_preview(args):
-    from decoup.stages import preview_cabinets
-
-    return preview_cabinets.run(_load(args))
-
-
-def cmd_oracle(args):
-    from decoup.stages import oracle
-
-    return oracle.run(_load(args))
-
-
-def cmd_train_rl(args):
-    from decoup.stages import train_rl
-
-    return train_rl.run(_load(args))
-
-
 TRAIN_RL_FLAGS: list[Flag] = [
     ("--total-steps", "rl.total_steps", "env steps to train for"),
     ("--agent", "rl.agent", "floating_gripper (the paper's skill) | mobile_panda (the SAC-robot baseline)"),
     ("--device", "device", "auto | cpu | cuda"),
     ("--resume", "resume", "true: continue the last checkpoint of this configuration"),
 ]
-
-
-def cmd_eval(args):
-    from decoup.stages import evaluate
-
-    return evaluate.run(_load(args))
 
 
 EVAL_FLAGS: list[Flag] = [
@@ -137,24 +122,12 @@ EVAL_FLAGS: list[Flag] = [
 ]
 
 
-def cmd_collect(args):
-    from decoup.stages import collect
-
-    return collect.run(_load(args))
-
-
 COLLECT_FLAGS: list[Flag] = [
     ("--skill", "collect.skill", "oracle | a policy artifact (run id, path, latest)"),
     ("--episodes", "collect.episodes", "episodes to record"),
     ("--workers", "collect.workers", "processes, one shard at a time each"),
     ("--resume", "resume", "true: keep the complete shards of a killed run"),
 ]
-
-
-def cmd_train_vision(args):
-    from decoup.stages import train_vision
-
-    return train_vision.run(_load(args))
 
 
 VISION_FLAGS: list[Flag] = [
@@ -194,34 +167,34 @@ def build_parser() -> argparse.ArgumentParser:
     _add_command(cab_sub, "preview", "render a PNG contact sheet of the selected cabinets (SAPIEN)",
                  "Render each selected cabinet with SAPIEN, target drawers half open, into one PNG contact sheet "
                  "(an artifact under <outputs_dir>/cabinet-preview/).", COMMON_FLAGS + CABINET_FLAGS,
-                 cmd_cabinets_preview)
+                 stage("preview_cabinets"))
     _add_command(sub, "oracle", "run the scripted opener on every cabinet of a split (task sanity check)",
                  "Drive the floating gripper with the privileged scripted opener (reach the handle, close, pull "
                  "along the joint axis) for oracle.episodes_per_cabinet seeded episodes per cabinet; report "
                  "success rate, episode length and the reward per stage. Writes an 'oracle' artifact.",
-                 COMMON_FLAGS + CABINET_FLAGS, cmd_oracle)
+                 COMMON_FLAGS + CABINET_FLAGS, stage("oracle"))
     _add_command(sub, "train-rl", "train the floating gripper with SAC (TorchRL) from ground-truth state",
                  "Soft actor-critic (TorchRL: SACLoss, SoftUpdate, replay buffer, collector) on DecoupDrawer-v1 "
                  "over the training cabinets. Evaluates the deterministic policy every rl.eval_every steps, "
                  "checkpoints every rl.checkpoint_every steps (resume=true continues a killed run), and publishes "
                  "a 'policy' artifact with weights, metrics.csv and learning_curve.png.",
-                 COMMON_FLAGS + CABINET_FLAGS[:3] + TRAIN_RL_FLAGS, cmd_train_rl)
+                 COMMON_FLAGS + CABINET_FLAGS[:3] + TRAIN_RL_FLAGS, stage("train_rl"))
     _add_command(sub, "eval", "evaluate a skill on the floating gripper (ee) or the robot (robot) on a split",
                  "Run a policy artifact (or the oracle) for eval.episodes episodes per seed in eval.seeds on the "
                  "cabinets of the split. With --agent robot the mobile Panda tracks the floating gripper through "
                  "the whole-body QP (--controller); per-episode records and aggregates with 95% confidence "
-                 "intervals go to a 'results' artifact.", COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, cmd_eval)
+                 "intervals go to a 'results' artifact.", COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, stage("evaluate"))
     _add_command(sub, "collect", "record point-cloud / object-state frames of the robot following the skill (MCAP)",
                  "The mobile Panda follows the floating gripper (the skill plus collect.noise exploration noise) on "
                  "cabinets of the split from randomized start poses. Each step pairs the fused 1200-point cloud "
                  "of its body cameras (xyz, rgb, masks) with the ground-truth object state; frames go to MCAP "
                  "shards (foxglove.PointCloud, foxglove.FrameTransform, state JSON) in a 'dataset' artifact.",
-                 COMMON_FLAGS + CABINET_FLAGS[:3] + COLLECT_FLAGS, cmd_collect)
+                 COMMON_FLAGS + CABINET_FLAGS[:3] + COLLECT_FLAGS, stage("collect"))
     _add_command(sub, "train-vision", "train the static and dynamic PointNet ensembles on a collected dataset",
                  "Two ensembles of PointNets on a 'dataset' artifact: static object state (cabinet pose, fully-open "
                  "poses, travel) and dynamic state (link and handle poses, opening). Validation split by episode, "
                  "early stopping; handle position / opening / orientation errors per member and for the ensemble "
-                 "mean, and the ensemble spread; a 'vision' artifact.", COMMON_FLAGS + VISION_FLAGS, cmd_train_vision)
+                 "mean, and the ensemble spread; a 'vision' artifact.", COMMON_FLAGS + VISION_FLAGS, stage("train_vision"))
     return parser
 
 

@@ -8,15 +8,13 @@ yaw joint becomes a revolute one with wide limits so that positions and velociti
 
 from __future__ import annotations
 
-import hashlib
-import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 
 from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
-from decoup.sim.mobile_panda import cache_dir, corrected_urdf
+from decoup.sim.mobile_panda import cached_text_file, corrected_urdf
 
 JOINTS = BASE_JOINTS + ARM_JOINTS  # the 11 joints the QP drives, in the robot's qpos order
 HAND = "right_panda_hand"
@@ -44,13 +42,7 @@ def kinematics_urdf_text(text: str) -> str:
 
 
 def kinematics_urdf() -> Path:
-    text = kinematics_urdf_text(corrected_urdf().read_text())
-    out = cache_dir() / f"mobile_panda_kinematics.{hashlib.sha256(text.encode()).hexdigest()[:12]}.urdf"
-    if not out.exists():
-        tmp = out.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, out)
-    return out
+    return cached_text_file("mobile_panda_kinematics", ".urdf", kinematics_urdf_text(corrected_urdf().read_text()))
 
 
 class RobotKinematics:

@@ -58,15 +58,19 @@ def corrected_urdf_text(text: str, base: Path) -> str:
     return re.sub(r'filename="([^"]+)"', fix, text)
 
 
-def corrected_urdf() -> Path:
-    text = corrected_urdf_text(SHIPPED_URDF.read_text(), SHIPPED_URDF.parent)
-    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
-    out = cache_dir() / f"mobile_panda_single_arm.{digest}.urdf"
+def cached_text_file(stem: str, suffix: str, text: str) -> Path:
+    """`text` in the cache as <stem>.<content hash><suffix>, written once and atomically."""
+    out = cache_dir() / f"{stem}.{hashlib.sha256(text.encode()).hexdigest()[:12]}{suffix}"
     if not out.exists():
         tmp = out.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text)
         os.replace(tmp, out)
     return out
+
+
+def corrected_urdf() -> Path:
+    return cached_text_file("mobile_panda_single_arm", ".urdf",
+                            corrected_urdf_text(SHIPPED_URDF.read_text(), SHIPPED_URDF.parent))
 
 
 @register_agent()
