@@ -9,12 +9,12 @@ from tests.conftest import assert_user_error, run_cli
 def test_help_lists_commands():
     proc = run_cli("--help")
     assert proc.returncode == 0
-    for command in ("doctor", "config", "cabinets", "oracle"):
+    for command in ("doctor", "config", "cabinets", "oracle", "train-rl", "eval", "collect", "train-vision"):
         assert command in proc.stdout
 
 
 @pytest.mark.parametrize("command", [["doctor"], ["config", "show"], ["cabinets", "list"], ["cabinets", "preview"],
-                                     ["oracle"]])
+                                     ["oracle"], ["train-rl"], ["eval"], ["collect"], ["train-vision"]])
 def test_command_help_explains_options(command):
     proc = run_cli(*command, "--help")
     assert proc.returncode == 0, proc.stderr
@@ -60,3 +60,8 @@ def test_bad_configuration_is_one_line_exit_2(args, needle):
 
 def test_unknown_command_is_one_line_exit_2():
     assert_user_error(run_cli("frobnicate"), "frobnicate")
+
+
+def test_flag_names_work_as_bare_overrides():
+    cfg = yaml.safe_load(run_cli("config", "show", "split=test", "train_size=5").stdout)
+    assert cfg["cabinets"]["split"] == "test" and cfg["cabinets"]["train_size"] == 5
