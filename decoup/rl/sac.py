@@ -56,8 +56,7 @@ def make_train_env(cfg, cabinets):
 
 
 def make_eval_env(cfg, cabinets):
-    env = DrawerEnv(cfg, agent=cfg.rl.agent, cabinets=cabinets, reward_shift=cfg.rl.reward_shift, num_envs=1)
-    return env
+    return DrawerEnv(cfg, agent=cfg.rl.agent, cabinets=cabinets, reward_shift=cfg.rl.reward_shift, num_envs=1)
 
 
 def make_actor(obs_dim: int, act_dim: int, hidden: list[int], device) -> ProbabilisticActor:

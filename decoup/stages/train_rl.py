@@ -236,7 +236,7 @@ def run(cfg) -> int:
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
-    work = store.root / "train-rl" / ".work" / run_key(cfg)
+    work = work_dir(cfg)
     trainer = Trainer(cfg, catalog.select(cfg.cabinets), work)
     if cfg.resume and trainer.ckpt.latest() is not None:
         path = trainer.restore()
@@ -256,5 +256,10 @@ def run(cfg) -> int:
     return 0
 
 
+def work_dir(cfg) -> Path:
+    """Where a run of this training configuration keeps its checkpoints until it publishes its policy."""
+    return config.outputs_dir(cfg) / "train-rl" / ".work" / run_key(cfg)
+
+
 def checkpoint_dir(cfg) -> Path:
-    return ArtifactStore(config.outputs_dir(cfg)).root / "train-rl" / ".work" / run_key(cfg) / "checkpoints"
+    return work_dir(cfg) / "checkpoints"
