@@ -37,6 +37,7 @@ PRODUCERS: dict[str, str] = {
     "oracle": "decoup oracle",
     "policy": "decoup train-rl",
     "results": "decoup eval",
+    "report": "decoup report",
     "dataset": "decoup collect",
     "vision": "decoup train-vision",
 }

@@ -89,6 +89,11 @@ class RLConfig:
     tau: float = 0.005
     alpha_init: float = 0.2
     reward_shift: float = -1.0  # added to the normalized dense reward: <= 0, so success ending an episode is never worse
+    # Beyond the paper: scripted-oracle episodes kept in a second buffer; each batch draws demo_ratio from it
+    # (RLPD's symmetric sampling). Their env steps count toward total_steps. 0 = the paper's pure SAC.
+    demo_episodes: int = 0
+    demo_ratio: float = 0.5
+    critic_layer_norm: bool = False  # LayerNorm in the Q networks (RLPD: curbs over-estimation off the data)
     workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
     eval_episodes: int = 10
@@ -100,8 +105,11 @@ class EvalConfig:
     """`decoup eval`: a skill (policy artifact or the oracle) on the floating gripper (ee) or the robot."""
 
     agent: str = "robot"  # ee (the floating gripper itself) | robot (the mobile Panda tracking it)
-    state: str = "truth"  # truth: ground-truth object state (vision arrives with its stage)
+    state: str = "truth"  # truth: ground-truth object state | vision: s_o from the PointNet ensembles (ee-v, robot-v)
     policy: str = "latest"  # a policy artifact: run id, path or latest; or "oracle" (the scripted opener)
+    vision: str = "latest"  # the vision artifact for state=vision
+    workers: int = 1  # processes; episodes are seeded, so results do not depend on it
+    record: int = 0  # record the first N episodes (seed eval.seeds[0]) as rerun .rrd + MCAP files
     controller: str = "qp"  # qp (the paper) | qp_uniform (C = I, no look-ahead) | ik (plain velocity IK)
     seeds: list[int] = field(default_factory=lambda: [0])
     episodes: int = 10  # per seed; cabinets of the split taken in turn
@@ -169,14 +177,14 @@ CHOICES = {
     "device": ("auto", "cpu", "cuda"),
     "rl.agent": ("floating_gripper", "mobile_panda"),
     "eval.agent": ("ee", "robot"),
-    "eval.state": ("truth",),
+    "eval.state": ("truth", "vision"),
     "eval.controller": ("qp", "qp_uniform", "ik"),
     "collect.controller": ("qp", "qp_uniform", "ik"),
 }
 POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_envs", "sim.max_episode_steps",
             "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
             "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
-            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.lookahead_k",
+            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.workers", "eval.lookahead_k",
             "collect.episodes", "collect.episodes_per_shard", "collect.max_steps", "collect.workers",
             "vision.members", "vision.epochs", "vision.batch_size", "vision.lr", "vision.patience")
 
@@ -262,6 +270,12 @@ def validate(cfg: DictConfig) -> None:
         raise UserError(f"bad value for 'rl.hidden': {list(cfg.rl.hidden)}", "give layer widths, e.g. rl.hidden=[256,256]")
     if cfg.rl.gamma >= 1:
         raise UserError(f"bad value for 'rl.gamma': {cfg.rl.gamma}", "use a discount in (0, 1)")
+    if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:
+        raise UserError(f"bad value for 'rl.demo_episodes' ({cfg.rl.demo_episodes}) or 'rl.demo_ratio' "
+                        f"({cfg.rl.demo_ratio})", "use demo_episodes >= 0 and a demo_ratio in [0, 1)")
+    if cfg.rl.demo_episodes and cfg.rl.agent != "floating_gripper":
+        raise UserError("rl.demo_episodes needs rl.agent=floating_gripper (the oracle drives the gripper only)",
+                        "set rl.demo_episodes=0 for the SAC-robot baseline")
     from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
 
     bad = [j for j in cfg.robot.locked_joints if j not in BASE_JOINTS + ARM_JOINTS]
@@ -270,6 +284,8 @@ def validate(cfg: DictConfig) -> None:
                         f"use names from {', '.join(BASE_JOINTS + ARM_JOINTS)}")
     if not cfg.eval.seeds:
         raise UserError("bad value for 'eval.seeds': empty", "give seeds, e.g. eval.seeds=[0,1,2]")
+    if cfg.eval.record < 0:
+        raise UserError(f"bad value for 'eval.record': {cfg.eval.record}", "use 0 (no recordings) or more")
     if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:
         raise UserError(f"bad value for 'robot.base_vel_limit': {list(cfg.robot.base_vel_limit)}",
                         "give 4 positive limits: x, y (m/s), yaw (rad/s), lift (m/s)")

@@ -69,7 +69,7 @@ def test_eval_ee_and_robot_with_the_oracle(tmp_path):
         assert proc.returncode == 0, proc.stderr[-3000:]
     store = ArtifactStore(tmp_path)
     arts = store.list("results")
-    assert [a.manifest["variant"] for a in arts] == ["ee-s", "robot-s (qp)"]
+    assert [a.manifest["variant"] for a in arts] == ["ee-s", "robot-s"]
     robot = arts[1]
     eps = [json.loads(x) for x in robot.file("episodes.jsonl").read_text().splitlines()]
     test_ids = catalog.load_catalog("default").splits[0]["test"]
@@ -79,7 +79,27 @@ def test_eval_ee_and_robot_with_the_oracle(tmp_path):
     assert m["max_qdot"] <= np.pi + 0.05  # the arm stays under its velocity limit
     assert m["ee_pos_err_cm"] < 1.0
     info = json.loads(robot.file("eval_info.json").read_text())
-    assert info["aggregated"]["episodes"] == 2 and info["skill"] == "oracle"
+    assert info["aggregated"]["episodes"] == 2 and info["skill"] == "oracle" and info["controller"] == "qp"
+    assert [r["episodes"] for r in info["per_seed"]] == [2]
+    traces = np.load(robot.file("traces.npz"))
+    assert traces["qdot"].shape == (sum(e["length"] for e in eps), 11)
+    assert np.abs(traces["qdot"][:, 4:]).max() == pytest.approx(m["max_qdot"])
+    assert list(np.unique(traces["episode"])) == [0, 1]
+
+
+@pytest.mark.sim
+def test_parallel_eval_repeats_the_serial_one_and_records(tmp_path):
+    common = ("eval", "preset=smoke", "policy=oracle", "agent=ee", "eval.episodes=3", "sim.max_episode_steps=30")
+    assert run_cli(*common, "eval.workers=1", f"outputs_dir={tmp_path}").returncode == 0
+    proc = run_cli(*common, "eval.workers=2", "eval.record=1", f"outputs_dir={tmp_path}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    serial, parallel = ArtifactStore(tmp_path).list("results")
+    keep = ("episode", "seed", "cabinet", "drawer", "success", "length", "ret")
+    rows = lambda a: [{k: e[k] for k in keep} for e in map(json.loads, a.file("episodes.jsonl").read_text().splitlines())]  # noqa: E731
+    assert rows(serial) == rows(parallel)  # seeded episodes: the worker count changes nothing
+    files = sorted(p.name for p in (parallel.path / "recordings").iterdir())
+    assert files == ["ee-s-seed0-ep0000.mcap", "ee-s-seed0-ep0000.rrd"]
+    assert "recordings/ee-s-seed0-ep0000.mcap" in parallel.manifest["files"]  # hashed like every file
 
 
 @pytest.mark.sim

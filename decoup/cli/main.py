@@ -92,6 +92,12 @@ def cmd_doctor(args):
     return doctor.run(_load(args))
 
 
+def cmd_view(args):
+    from decoup.viz import view
+
+    return view.run(args.path)
+
+
 def cmd_config_show(args):
     from decoup import config
 
@@ -195,6 +201,19 @@ def build_parser() -> argparse.ArgumentParser:
                  "poses, travel) and dynamic state (link and handle poses, opening). Validation split by episode, "
                  "early stopping; handle position / opening / orientation errors per member and for the ensemble "
                  "mean, and the ensemble spread; a 'vision' artifact.", COMMON_FLAGS + VISION_FLAGS, stage("train_vision"))
+    _add_command(sub, "report", "gather results and policies into a Markdown report with the paper's tables and figures",
+                 "Collect the newest 'results' artifact of each configuration and the newest policy of each agent "
+                 "into report.md: Table I (beside the paper's numbers), learning curves (Fig. 4), training-set size "
+                 "(Fig. 5), random splits (Table II), controller and locked-joint ablations, joint velocities "
+                 "(Fig. 6), and the artifact id behind every number; a 'report' artifact.", COMMON_FLAGS,
+                 stage("report"))
+    # No configuration: view reads a file, so it takes a path and no overrides.
+    view = sub.add_parser("view", help="open an episode recording: .rrd in the rerun viewer, .mcap in Foxglove",
+                          description="Open an episode recording: an .rrd in the rerun viewer (or, without a display, "
+                                      "say how to view it elsewhere), an .mcap in Foxglove with a summary of its "
+                                      "channels; a folder lists the recordings under it.")
+    view.add_argument("path", metavar="PATH", help=".rrd or .mcap file, or a folder holding recordings")
+    view.set_defaults(run=cmd_view)
     return parser
 
 

@@ -35,7 +35,7 @@ class PolicyDriver:
         self.policy = policy
 
     def act(self, env, obs) -> torch.Tensor:
-        return self.policy.act(obs)
+        return self.policy.act(obs["extra"]["state"] if isinstance(obs, dict) else obs)
 
     def reset(self) -> None:
         pass
@@ -64,6 +64,31 @@ class OracleDriver:
 
     def set_state(self, state) -> None:
         self.oracle.phase, self.oracle.timer = state[0].clone(), state[1].clone()
+
+
+class VisionDriver:
+    """A skill that sees the object through the vision ensembles: before it acts, the object part of its state is
+    replaced by the estimate from the latest point cloud (`observe`). During the QP's look-ahead the estimate stays
+    the one of the current step: the look-ahead only decides the joint weighting."""
+
+    def __init__(self, driver, estimator):
+        self.driver, self.estimator = driver, estimator
+
+    def observe(self, pointcloud: dict) -> None:
+        self.estimator.observe(pointcloud)
+
+    def act(self, env, obs) -> torch.Tensor:
+        state = obs["extra"]["state"] if isinstance(obs, dict) else obs
+        return self.driver.act(env, self.estimator.substitute(state))
+
+    def reset(self) -> None:
+        self.driver.reset()
+
+    def get_state(self):
+        return self.driver.get_state()
+
+    def set_state(self, state) -> None:
+        self.driver.set_state(state)
 
 
 def mirror(float_u, robot_u) -> None:
@@ -132,7 +157,14 @@ class RobotTracker:
         self.fe.reset(seed=seed, options=options)
         self.driver.reset()
         self.log = StepLog()
+        self.trace = dict(qdot=[], ee_pos=[])
+        self._observe(obs_r)
         return obs_r, info
+
+    def _observe(self, obs_r) -> None:
+        """Vision skills see the robot's point cloud (robot-v)."""
+        if hasattr(self.driver, "observe"):
+            self.driver.observe(obs_r["pointcloud"])
 
     def _float_obs(self):
         return self.fe.get_obs()
@@ -170,6 +202,9 @@ class RobotTracker:
         p_r, R_r = (x[0].numpy().astype(float) for x in re.hand_pose())
         pe, rerr = pose_error(p_h, R_h, p_r, R_r)
         qd = re.agent.robot.get_qvel()[0, :11].numpy()
+        self.trace["qdot"].append(qd.astype(np.float32))
+        self.trace["ee_pos"].append(p_r.astype(np.float32))
+        self._observe(out[0])
         log = self.log
         log.pos_err_cm.append(pe)
         log.rot_err_deg.append(rerr)
@@ -184,12 +219,16 @@ class RobotTracker:
             log.z.append(z)
         return out
 
-    def run_episode(self, seed: int, options: dict, max_steps: int = 200) -> dict:
+    def run_episode(self, seed: int, options: dict, max_steps: int = 200, on_step=None) -> dict:
+        """One episode; on_step(t, step output) after each step (recordings)."""
         t0 = time.perf_counter()
         self.reset(seed, options)
         success, length, ret = False, 0, 0.0
         for t in range(max_steps):
-            _, r, term, trunc, info = self.step()
+            out = self.step()
+            _, r, term, trunc, info = out
+            if on_step is not None:
+                on_step(t, out)
             ret += float(r[0])
             length = t + 1
             if bool(info["success"][0]):

@@ -71,9 +71,10 @@ def make_actor(obs_dim: int, act_dim: int, hidden: list[int], device) -> Probabi
                               default_interaction_type=InteractionType.RANDOM, return_log_prob=False)
 
 
-def make_qvalue(obs_dim: int, act_dim: int, hidden: list[int], device) -> ValueOperator:
+def make_qvalue(obs_dim: int, act_dim: int, hidden: list[int], device, layer_norm: bool = False) -> ValueOperator:
+    norm = dict(norm_class=nn.LayerNorm, norm_kwargs=[{"normalized_shape": w} for w in hidden]) if layer_norm else {}
     net = MLP(in_features=obs_dim + act_dim, num_cells=list(hidden), out_features=1, activation_class=nn.ReLU,
-              device=device)
+              device=device, **norm)
     return ValueOperator(module=net, in_keys=["action", "observation"])
 
 
@@ -98,6 +99,10 @@ def make_replay_buffer(cfg, scratch_dir=None) -> TensorDictReplayBuffer:
     else:
         storage = LazyTensorStorage(cfg.rl.buffer_size)
     return TensorDictReplayBuffer(storage=storage, batch_size=cfg.rl.batch_size)
+
+
+def make_demo_buffer(transitions: int, batch_size: int) -> TensorDictReplayBuffer:
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(max(1, transitions)), batch_size=batch_size)
 
 
 def make_collector(cfg, env, policy, total_frames: int, random_frames: int) -> Collector:

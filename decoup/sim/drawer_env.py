@@ -98,7 +98,13 @@ class DecoupDrawerEnv(BaseEnv):
 
     @property
     def _default_sensor_configs(self):
-        return []  # the robot's body cameras come with the agent
+        # The robot's body cameras come with its agent. The floating gripper sees through the same cameras on a
+        # rig standing where the robot's base would (the ee-v variant), only when an observation needs pixels.
+        if self.robot_uids != "decoup_floating_gripper" or self.obs_mode == "state":
+            return []
+        from decoup.sim.mobile_panda import body_camera_configs
+
+        return body_camera_configs(self.camera_cfg, self.camera_rig)
 
     @property
     def _default_human_render_camera_configs(self):
@@ -119,6 +125,10 @@ class DecoupDrawerEnv(BaseEnv):
 
     def _load_scene(self, options: dict):
         self.ground = build_ground(self.scene)
+        if self.robot_uids == "decoup_floating_gripper":
+            rig = self.scene.create_actor_builder()
+            rig.initial_pose = sapien.Pose()
+            self.camera_rig = rig.build_kinematic(name="camera_rig")  # no shapes: carries the body cameras
         self.ground.set_collision_group_bit(group=2, bit_idx=CABINET_COLLISION_BIT, bit=1)
         self.ground.set_collision_group_bit(group=2, bit_idx=ROBOT_COLLISION_BIT, bit=1)
         rng = self._batched_episode_rng
@@ -204,6 +214,9 @@ class DecoupDrawerEnv(BaseEnv):
         qpos = fg.DecoupFloatingGripper.qpos_for_pose(p, R)
         qpos[:, :3] += (torch.rand(b, 3) * 2 - 1) * START_NOISE_POS
         qpos[:, 3:] += (torch.rand(b, 3) * 2 - 1) * START_NOISE_ROT
+        half = yaw / 2
+        rig_q = torch.stack([torch.cos(half), zeros, zeros, torch.sin(half)], 1)
+        self.camera_rig.set_pose(Pose.create_from_pq(p=torch.cat([xy, torch.zeros(b, 1)], 1), q=rig_q))
         full = torch.cat([qpos, torch.full((b, 2), 0.04)], 1)
         self.agent.robot.set_qpos(full)
         self.agent.robot.set_qvel(torch.zeros_like(full))

@@ -101,15 +101,7 @@ class DecoupMobilePanda(BaseAgent):
 
     @property
     def _sensor_configs(self):
-        c = self.camera
-        cams = []
-        for i, yaw in enumerate(CAMERA_YAWS):
-            q = (sapien.Pose(q=_quat_z(yaw)) * sapien.Pose(q=_quat_y(CAMERA_PITCH))).q
-            cams.append(CameraConfig(
-                uid=f"body_camera_{i}", pose=sapien.Pose(p=[-0.1, 0.0, CAMERA_HEIGHT], q=q), width=c["width"],
-                height=c["height"], fov=np.deg2rad(c["fov_deg"]), near=0.05, far=5.0,
-                mount=self.robot.links_map["mobile_base"], shader_pack=c["shader"]))
-        return cams
+        return body_camera_configs(self.camera, self.robot.links_map["mobile_base"])
 
     def _after_init(self):
         lm = self.robot.links_map
@@ -141,6 +133,19 @@ class DecoupMobilePanda(BaseAgent):
 
     def camera_link_ids(self) -> list[int]:
         return [int(link.per_scene_id[0]) for link in self.robot.links]
+
+
+def body_camera_configs(camera: dict, mount) -> list[CameraConfig]:
+    """The three body cameras, mounted on the mobile base (or, for the floating gripper's vision variant, on a
+    kinematic rig standing where that base would be)."""
+    cams = []
+    for i, yaw in enumerate(CAMERA_YAWS):
+        q = (sapien.Pose(q=_quat_z(yaw)) * sapien.Pose(q=_quat_y(CAMERA_PITCH))).q
+        cams.append(CameraConfig(
+            uid=f"body_camera_{i}", pose=sapien.Pose(p=[-0.1, 0.0, CAMERA_HEIGHT], q=q), width=camera["width"],
+            height=camera["height"], fov=np.deg2rad(camera["fov_deg"]), near=0.05, far=5.0, mount=mount,
+            shader_pack=camera["shader"]))
+    return cams
 
 
 def _quat_z(a: float) -> list[float]:

@@ -27,7 +27,7 @@ from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.checkpoint import Checkpointer
 from decoup.progress import progress
-from decoup.rl import evaluate, sac
+from decoup.rl import demos, evaluate, sac
 from decoup.rl.policy import KIND, SCHEMA_VERSION
 from decoup.sim import catalog
 from decoup.sim.state import LAYOUTS
@@ -52,8 +52,9 @@ def run_key(cfg) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
 
 
-def updates_due(cfg, env_steps: int) -> int:
-    return int(cfg.rl.utd * max(0, env_steps - cfg.rl.warmup_steps))
+def updates_due(cfg, env_steps: int, demo_steps: int = 0) -> int:
+    """Updates owed after env_steps (demonstration steps included, which neither warm up nor earn updates)."""
+    return int(cfg.rl.utd * max(0, env_steps - demo_steps - cfg.rl.warmup_steps))
 
 
 def _tensorboard(path: Path):
@@ -92,10 +93,11 @@ class Trainer:
         self.obs_dim = self.eval_env.observation_spec["observation"].shape[-1]
         self.act_dim = self.eval_env.action_spec.shape[-1]
         self.actor = sac.make_actor(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device)
-        qvalue = sac.make_qvalue(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device)
+        qvalue = sac.make_qvalue(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device, cfg.rl.critic_layer_norm)
         self.loss, self.target = sac.make_loss(cfg, self.actor, qvalue, self.act_dim)
         self.optims = sac.make_optimizers(cfg, self.loss)
         self.buffer = sac.make_replay_buffer(cfg, scratch_dir=work / "buffer-scratch")
+        self.demos = None  # oracle demonstrations (rl.demo_episodes > 0), recorded before the first update
         self.counters = dict(env_steps=0, updates=0, episodes=0, wall_s=0.0)
         self.rows: list[dict] = []
         self.last_loss = dict(loss_actor=float("nan"), loss_qvalue=float("nan"))
@@ -106,6 +108,8 @@ class Trainer:
     # ---- state ----------------------------------------------------------------------------------
     def save(self) -> None:
         folders = {"buffer": self.buffer.dumps} if self.cfg.rl.checkpoint_buffer and len(self.buffer) else {}
+        if self.demos is not None:
+            folders["demos"] = self.demos.dumps
         self.ckpt.save(self.counters["env_steps"], dict(
             loss=self.loss.state_dict(), optim={k: o.state_dict() for k, o in self.optims.items()},
             counters=dict(self.counters), rows=list(self.rows), rng=_rng_state(), key=run_key(self.cfg)), folders)
@@ -119,7 +123,24 @@ class Trainer:
         _set_rng_state(state["rng"])
         if (path / "buffer").exists():
             self.buffer.loads(path / "buffer")
+        if (path / "demos").exists():
+            self.demos = sac.make_demo_buffer(self.counters.get("demo_steps", 1), self.cfg.rl.batch_size)
+            self.demos.loads(path / "demos")
         return path
+
+    def record_demos(self) -> None:
+        """Oracle episodes into the demo buffer; their env steps count toward the budget."""
+        cfg, n = self.cfg, self.cfg.rl.demo_episodes
+        with progress("episodes") as bar, torch_threads(SIM_THREADS):
+            task = bar.add_task("oracle demos", total=n, status="")
+            data = demos.record(self.eval_env, n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
+                                on_episode=lambda: bar.advance(task))
+        self.demos = sac.make_demo_buffer(data.numel(), cfg.rl.batch_size)
+        self.demos.extend(data)
+        self.counters["env_steps"] += data.numel()
+        self.counters["demo_steps"] = data.numel()
+        success = float(data["next", "success"].sum()) / n
+        Console(stderr=True).print(f"oracle demos: {n} episodes, {data.numel()} transitions, success {success:.2f}")
 
     # ---- one collector batch ----------------------------------------------------------------------
     def track_episodes(self, data, ep_ret: torch.Tensor) -> None:
@@ -136,7 +157,8 @@ class Trainer:
                 self.counters["episodes"] += 1
 
     def update(self) -> None:
-        batch = self.buffer.sample().to(self.device)
+        batch = demos.mixed_batch(self.buffer, self.demos, self.cfg.rl.batch_size, self.cfg.rl.demo_ratio)
+        batch = batch.to(self.device)
         out = self.loss(batch)
         # One backward over the three losses (SACLoss detaches what each must not move), then step them all.
         (out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"]).backward()
@@ -168,13 +190,15 @@ class Trainer:
     # ---- the loop ------------------------------------------------------------------------------
     def train(self) -> None:
         cfg, c = self.cfg, self.counters
+        if cfg.rl.demo_episodes and self.demos is None:
+            self.record_demos()
         remaining = cfg.rl.total_steps - c["env_steps"]
         if remaining <= 0:
             return
         train_env = sac.make_train_env(cfg, self.specs)
         n_envs = train_env.batch_size[0] if len(train_env.batch_size) else 1
         collector = sac.make_collector(cfg, train_env, self.actor, total_frames=remaining,
-                                       random_frames=max(0, cfg.rl.warmup_steps - c["env_steps"]))
+                                       random_frames=max(0, cfg.rl.warmup_steps - c["env_steps"] + c.get("demo_steps", 0)))
         ep_ret = torch.zeros(n_envs)
         t0, steps0, updates0, wall0 = time.time(), c["env_steps"], c["updates"], c["wall_s"]
         try:
@@ -188,7 +212,7 @@ class Trainer:
                     self.buffer.extend(flat.cpu())
                     prev = c["env_steps"]
                     c["env_steps"] += flat.numel()
-                    for _ in range(updates_due(cfg, c["env_steps"]) - c["updates"]):
+                    for _ in range(updates_due(cfg, c["env_steps"], c.get("demo_steps", 0)) - c["updates"]):
                         self.update()
                     collector.update_policy_weights_()
                     elapsed = time.time() - t0

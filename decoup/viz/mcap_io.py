@@ -71,6 +71,15 @@ def decode_points(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return xyz, pts["rgba"][:, :3].astype(np.float32) / 255.0, pts["mask"].astype(bool)
 
 
+def pointcloud_message(t_ns: int, xyz: np.ndarray, rgb: np.ndarray, mask: np.ndarray) -> dict:
+    """A `foxglove.PointCloud` message of world-frame points (see POINT_FIELDS)."""
+    return {
+        "timestamp": _time(t_ns), "frame_id": "world",
+        "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+        "point_stride": POINT_STRIDE, "fields": [dict(name=n, offset=o, type=t) for n, o, t in POINT_FIELDS],
+        "data": base64.b64encode(encode_points(xyz, rgb, mask)).decode()}
+
+
 def _transform(t_ns, parent, child, p, q_wxyz) -> dict:
     return {"timestamp": _time(t_ns), "parent_frame_id": parent, "child_frame_id": child,
             "translation": dict(zip("xyz", map(float, p))),
@@ -105,11 +114,7 @@ class ShardWriter:
 
     def write_frame(self, t_ns: int, episode: int, step: int, xyz, rgb, mask, state: dict, robot_hand, gripper_hand):
         """robot_hand / gripper_hand: (position [3], quaternion wxyz [4]) in the world frame."""
-        self._add("points", t_ns, {
-            "timestamp": _time(t_ns), "frame_id": "world",
-            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
-            "point_stride": POINT_STRIDE, "fields": [dict(name=n, offset=o, type=t) for n, o, t in POINT_FIELDS],
-            "data": base64.b64encode(encode_points(xyz, rgb, mask)).decode()})
+        self._add("points", t_ns, pointcloud_message(t_ns, xyz, rgb, mask))
         self._add("tf", t_ns, _transform(t_ns, "world", "robot_hand", *robot_hand))
         self._add("tf", t_ns, _transform(t_ns, "world", "floating_gripper", *gripper_hand))
         self._add("state", t_ns, {"timestamp": _time(t_ns), "episode": episode, "step": step,

@@ -1,0 +1,383 @@
+"""`decoup report`: the paper's tables and figures as one Markdown report, gathered from the store's artifacts.
+
+Reads every `results` artifact (of each configuration the newest wins: later runs supersede earlier ones) and
+the newest `policy` artifact of each agent, and publishes a `report` artifact: report.md and the PNGs it links.
+A section whose inputs are missing says which command produces them; every number is traced to its artifact.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from decoup import config
+from decoup.artifacts import Artifact, ArtifactStore
+from decoup.errors import UserError
+from decoup.sim.joints import ARM_JOINTS
+
+KIND = "report"
+SCHEMA_VERSION = 1
+VARIANTS = ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot", "bc-robot", "bcq-robot"]
+TRACKED = ("robot-s", "robot-v")  # the variants that reach the robot through a whole-body controller
+CONTROLLERS = ["qp", "qp_uniform", "ik"]
+AGENTS = {"floating_gripper": "floating gripper (ours)", "mobile_panda": "mobile Panda (SAC-robot)"}
+
+# The paper's Table I, "Task success rates of different approaches": (success train, success test,
+# episode length train, episode length test).
+PAPER_TABLE_I = {
+    "ee-s": (0.86, 0.63, 77, 101), "robot-s": (0.83, 0.61, 90, 114), "ee-v": (0.78, 0.55, 93, 119),
+    "robot-v": (0.74, 0.51, 95, 129), "sac-robot": (0.08, 0.03, 189, 195), "bc-robot": (0.38, 0.13, 137, 178),
+    "bcq-robot": (0.25, 0.11, 166, 184),
+}
+# The paper's Table II, "Task success rates with random training and test splits" (Set k-s, Set k-v of the
+# disembodied manipulator), keyed by (split_id, variant). Splits are random draws: ours match theirs only in kind.
+PAPER_TABLE_II = {
+    (1, "ee-s"): (0.93, 0.59, 66, 124), (2, "ee-s"): (0.86, 0.63, 77, 101), (3, "ee-s"): (0.87, 0.60, 74, 115),
+    (1, "ee-v"): (0.82, 0.54, 85, 118), (2, "ee-v"): (0.78, 0.55, 93, 119), (3, "ee-v"): (0.79, 0.52, 88, 125),
+}
+CONTROLLER_METRICS = [("ee_pos_err_cm", "EE err (cm)", "{:.2f}"), ("ee_rot_err_deg", "EE err (deg)", "{:.2f}"),
+                      ("max_qdot", "max arm |q̇| (rad/s)", "{:.2f}"), ("share_at_vel_limit", "at limit", "{:.3f}"),
+                      ("base_motion_share", "base share", "{:.2f}"), ("qp_solve_ms_p99", "QP p99 (ms)", "{:.2f}")]
+
+
+@dataclass(frozen=True)
+class Result:
+    """One `results` artifact, reduced to what the report groups and prints."""
+
+    id: str
+    path: Path
+    variant: str
+    controller: str | None
+    split: str
+    train_size: int
+    split_id: int
+    locked: tuple[str, ...]
+    agg: dict
+
+    @property
+    def group(self) -> tuple:
+        return self.variant, self.controller, self.split, self.train_size, self.split_id, self.locked
+
+    @property
+    def label(self) -> str:
+        ctrl = f" ({self.controller})" if self.controller else ""
+        locked = f", locked {','.join(self.locked)}" if self.locked else ""
+        return f"{self.variant}{ctrl}, {self.split}, {self.train_size} cabinets, split {self.split_id}{locked}"
+
+    @property
+    def main(self) -> bool:
+        """Counts for Tables I/II and Fig. 5: the full robot under the paper's QP controller."""
+        return not self.locked and (self.variant not in TRACKED or self.controller == "qp")
+
+
+def _result(art: Artifact) -> Result:
+    info = json.loads(art.file("eval_info.json").read_text())
+    return Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
+                  split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
+                  locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"])
+
+
+def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
+    """The newest result of each configuration, and one note per artifact that could not be read."""
+    newest: dict[tuple, Result] = {}
+    skipped = []
+    for art in store.list("results"):  # oldest first, so a later run replaces an earlier one
+        try:
+            r = _result(art)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            skipped.append(f"`{art.id}` ({type(exc).__name__}: {exc})")
+            continue
+        newest[r.group] = r
+    return list(newest.values()), skipped
+
+
+def find(results: list[Result], **want) -> list[Result]:
+    return [r for r in results if all(getattr(r, k) == v for k, v in want.items())]
+
+
+def _num(x) -> float:
+    return float(x) if isinstance(x, int | float) else float("nan")
+
+
+def fmt(mean, ci=None, digits: int = 2) -> str:
+    """'0.86 ± 0.03', or '0.86' without a finite interval, or '—' without a value."""
+    m, c = _num(mean), _num(ci)
+    if not np.isfinite(m):
+        return "—"
+    return f"{m:.{digits}f}" + (f" ± {c:.{digits}f}" if np.isfinite(c) else "")
+
+
+def md_table(header: list[str], rows: list[list[str]]) -> list[str]:
+    def line(cells):
+        return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"  # '|' in '|q̇|' would split a cell
+
+    return [line(header), "|" + "---|" * len(header), *(line(r) for r in rows), ""]
+
+
+class Provenance:
+    """Which artifact each number of the report came from."""
+
+    def __init__(self):
+        self.cites: dict[str, list[str]] = {}
+        self.parents: dict[str, str] = {}
+
+    def cite(self, where: str, art_id: str, role: str) -> None:
+        self.cites.setdefault(art_id, []).append(where)
+        self.parents[role] = art_id
+
+    def lines(self) -> list[str]:
+        return [f"- `{art_id}`: {'; '.join(dict.fromkeys(wheres))}" for art_id, wheres in self.cites.items()]
+
+
+def _split_cells(prov: Provenance, where: str, train: Result | None, test: Result | None) -> list[str]:
+    """Train success, test success, train length, test length of one row, each cited."""
+    for r in (train, test):
+        if r is not None:
+            prov.cite(f"{where}, {r.split}", r.id, f"results: {r.label}")
+    agg = [r.agg if r else {} for r in (train, test)]
+    return [*(fmt(a.get("success_rate"), a.get("success_ci95")) for a in agg),
+            *(fmt(a.get("mean_length"), a.get("mean_length_ci95"), 1) for a in agg)]
+
+
+def _one(results: list[Result], **want) -> Result | None:
+    found = find(results, **want)
+    return found[0] if found else None
+
+
+def _paper_cells(ref: tuple | None) -> list[str]:
+    return [f"{ref[0]:.2f} / {ref[1]:.2f}", f"{ref[2]} / {ref[3]}"] if ref else ["—", "—"]
+
+
+# ---- sections --------------------------------------------------------------------------------------------
+SPLIT_HEADER = ["train success", "test success", "train length", "test length"]
+PAPER_HEADER = ["paper success (train / test)", "paper length (train / test)"]
+
+
+def table_i(results: list[Result], prov: Provenance) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of Table I: the main variants on the fixed split with all 15 training cabinets."""
+    pool = [r for r in results if r.main and r.train_size == 15 and r.split_id == 0]
+    rows = []
+    for v in VARIANTS:
+        train, test = _one(pool, variant=v, split="train"), _one(pool, variant=v, split="test")
+        if train or test:
+            rows.append([v, *_split_cells(prov, f"Table I, {v}", train, test), *_paper_cells(PAPER_TABLE_I[v])])
+    return ["variant", *SPLIT_HEADER, *PAPER_HEADER], rows
+
+
+def section_table_i(header: list[str], rows: list[list[str]]) -> list[str]:
+    out = ["## Table I: success rate and episode length", ""]
+    if not rows:
+        return out + ["No results on the fixed split (split 0) with 15 training cabinets: run `decoup eval --split "
+                      "train` and `decoup eval --split test` (add `--agent robot` for robot-s).", ""]
+    return out + ["Mean over evaluation seeds ± 95% t-interval half-width (none with one seed); robot variants under "
+                  "the QP controller; the paper's numbers beside ours.", ""] + md_table(header, rows)
+
+
+def section_learning_curves(policies: dict[str, Artifact], out: Path, prov: Provenance) -> list[str]:
+    from decoup.viz.report_figures import learning_curves
+
+    lines = ["## Learning curves (Fig. 4)", ""]
+    curves, notes = {}, []
+    for agent, name in AGENTS.items():
+        art = policies.get(agent)
+        if art is None:
+            notes.append(f"No {name} policy: run `decoup train-rl --agent {agent}`.")
+            continue
+        try:
+            curve = _curve(art)
+        except (OSError, ValueError, KeyError) as exc:
+            notes.append(f"Policy `{art.id}` has no readable metrics.csv ({exc}).")
+            continue
+        size = art.manifest.get("config", {}).get("cabinets", {}).get("train_size")
+        curves[f"{name}, {size} cabinets"] = curve
+        prov.cite(f"Fig. 4, {name}", art.id, f"policy: {agent}")
+    if curves:
+        learning_curves(curves, out / "learning_curves.png")
+        lines += ["Evaluation success and return of the newest policy of each agent against env steps.", "",
+                  "![learning curves](learning_curves.png)", ""]
+    return lines + [line for note in notes for line in (note, "")]
+
+
+def _curve(art: Artifact) -> list[dict]:
+    with open(art.file("metrics.csv"), newline="") as f:
+        return [{k: float(row[k]) for k in ("env_steps", "eval_success", "eval_return")} for row in csv.DictReader(f)]
+
+
+def section_train_size(results: list[Result], out: Path, prov: Provenance) -> list[str]:
+    from decoup.viz.report_figures import train_size_curve
+
+    lines = ["## Training-set size (Fig. 5)", ""]
+    pool = [r for r in results if r.main and r.split == "test" and r.split_id == 0]
+    if len({r.train_size for r in pool}) < 2:
+        return lines + ["Fewer than two training-set sizes evaluated on the test cabinets: train with "
+                        "`decoup train-rl --train-size 5` (and 10) and run `decoup eval --split test --train-size 5 "
+                        "--policy <id>`.", ""]
+    sizes = sorted({r.train_size for r in pool})
+    series, rows = {}, []
+    for v in VARIANTS:
+        by_size = {r.train_size: r for r in find(pool, variant=v)}
+        if not by_size:
+            continue
+        series[v] = [(n, _num(r.agg.get("success_rate")), _num(r.agg.get("success_ci95"))) for n, r in by_size.items()]
+        for r in by_size.values():
+            prov.cite(f"Fig. 5, {v}, {r.train_size} cabinets", r.id, f"results: {r.label}")
+        rows.append([v, *(fmt(by_size[n].agg.get("success_rate"), by_size[n].agg.get("success_ci95"))
+                          if n in by_size else "—" for n in sizes)])
+    train_size_curve(series, out / "train_size.png")
+    return lines + ["Success on the test cabinets against the number of training cabinets; error bars: 95% "
+                    "t-interval across seeds.", "", "![training-set size](train_size.png)", ""] + \
+        md_table(["variant", *(f"{n} cabinets" for n in sizes)], rows)
+
+
+def section_table_ii(results: list[Result], prov: Provenance) -> list[str]:
+    lines = ["## Random splits (Table II)", ""]
+    pool = [r for r in results if r.main and r.train_size == 15 and r.split_id in (1, 2, 3)]
+    rows = []
+    for k in (1, 2, 3):
+        for v in VARIANTS:
+            train, test = _one(pool, variant=v, split="train", split_id=k), _one(pool, variant=v, split="test", split_id=k)
+            if train or test:
+                rows.append([str(k), v, *_split_cells(prov, f"Table II, split {k}, {v}", train, test),
+                             *_paper_cells(PAPER_TABLE_II.get((k, v)))])
+    if not rows:
+        return lines + ["No results on the random splits: train and evaluate with `--split-id 1` (2, 3), e.g. "
+                        "`decoup eval --split test --split-id 1 --policy <id>`.", ""]
+    return lines + ["The paper's Set k beside our split k (both random draws of 15 training / 10 test cabinets).",
+                    ""] + md_table(["split", "variant", *SPLIT_HEADER, *PAPER_HEADER], rows)
+
+
+def _ablation_rows(results: list[Result], prov: Provenance, where: str, keys: list[tuple]) -> tuple[list, list]:
+    """Rows (setting, split) with success, length and the controller metrics any of them has."""
+    metrics = [m for m in CONTROLLER_METRICS if any(m[0] in r.agg for r in results)]
+    rows = []
+    for setting, rs in keys:
+        for r in sorted(rs, key=lambda r: r.split != "train"):
+            prov.cite(f"{where}, {setting}, {r.split}", r.id, f"results: {r.label}")
+            rows.append([setting, r.split, fmt(r.agg.get("success_rate"), r.agg.get("success_ci95")),
+                         fmt(r.agg.get("mean_length"), r.agg.get("mean_length_ci95"), 1),
+                         *(fmt_m.format(r.agg[k]) if k in r.agg else "—" for k, _, fmt_m in metrics)])
+    return ["split", "success", "length", *(name for _, name, _ in metrics)], rows
+
+
+def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
+    lines = ["## Controllers and the constrained robot", ""]
+    pool = [r for r in results if r.variant == "robot-s" and r.train_size == 15 and r.split_id == 0]
+    free = [r for r in pool if not r.locked]
+    order = {c: i for i, c in enumerate(CONTROLLERS)}
+    controllers = sorted({r.controller for r in free}, key=lambda c: (order.get(c, len(order)), str(c)))
+    lines += ["### robot-s by controller", ""]
+    if not free:
+        lines += ["No robot-s results: run `decoup eval --agent robot --controller qp` (and qp_uniform, ik).", ""]
+    else:
+        header, rows = _ablation_rows(free, prov, "controllers", [(str(c), find(free, controller=c)) for c in controllers])
+        lines += md_table(["controller", *header], rows)
+        if len(controllers) < 2:
+            lines += ["Only one controller evaluated: add `decoup eval --agent robot --controller qp_uniform` (or ik).", ""]
+    locked = sorted({r.locked for r in pool if r.locked})
+    lines += ["### robot-s with locked joints", ""]
+    if not locked:
+        return lines + ["No results with locked joints: run `decoup eval --agent robot "
+                        "robot.locked_joints=[right_panda_joint4]`.", ""]
+    keys = [("none (qp)", find(free, controller="qp"))] + \
+        [(f"{','.join(lj)} ({r.controller})", [r]) for lj in locked for r in find(pool, locked=lj)]
+    header, rows = _ablation_rows([r for _, rs in keys for r in rs], prov, "locked joints", keys)
+    return lines + md_table(["locked joints", *header], rows)
+
+
+def _traces(r: Result) -> dict[str, np.ndarray] | None:
+    path = r.path / "traces.npz"
+    if not path.is_file():
+        return None
+    with np.load(path) as z:
+        t = {k: np.asarray(z[k]) for k in ("qdot", "ee_pos", "episode")}
+    return t if len(t["qdot"]) and t["qdot"].shape[1] == 11 else None
+
+
+def section_joint_velocities(results: list[Result], out: Path, prov: Provenance, vel_limit: float) -> list[str]:
+    from decoup.viz.report_figures import ARM, joint_velocities
+
+    lines = ["## Joint velocities (Fig. 6)", ""]
+    traces = {}
+    for v in ("robot-s", "sac-robot"):
+        pool = [r for r in results if r.variant == v and r.main and r.train_size == 15 and r.split_id == 0]
+        for r in sorted(pool, key=lambda r: r.split != "test"):  # the unseen cabinets first
+            t = _traces(r)
+            if t is not None:
+                traces[f"{v} ({r.split})"] = t
+                prov.cite(f"Fig. 6, {v}", r.id, f"results: {r.label}")
+                break
+    if not traces:
+        return lines + ["No joint-velocity traces (traces.npz) in robot-s (qp) or sac-robot results: rerun `decoup "
+                        "eval --agent robot` with traces recorded.", ""]
+    joint_velocities(traces, out / "joint_velocities.png", vel_limit, [j.removeprefix("right_panda_") for j in ARM_JOINTS])
+    rows = []
+    for label, t in traces.items():
+        speed = np.abs(t["qdot"][:, ARM])
+        peak = speed.max(axis=1)
+        rows.append([label, str(len(speed)), f"{np.median(speed):.3f}", f"{np.percentile(speed, 99):.3f}",
+                     f"{speed.max():.3f}", f"{np.mean(peak >= 0.95 * vel_limit):.3f}"])
+    return lines + [f"|q̇| of the 7 arm joints over all recorded steps, and the first recorded episode's end-effector "
+                    f"path coloured by its fastest arm joint (limit {vel_limit:.2f} rad/s).", "",
+                    "![joint velocities](joint_velocities.png)", ""] + \
+        md_table(["source", "steps", "median |q̇|", "p99 |q̇|", "max |q̇|", "steps ≥ 95% of limit"], rows)
+
+
+def _print(header: list[str], rows: list[list[str]], path: Path) -> None:
+    console = Console()
+    if rows:
+        table = Table(title="Table I: success rate and episode length (paper beside ours)")
+        for h in header:
+            table.add_column(h)
+        for row in rows:
+            table.add_row(*row)
+        console.print(table)
+    else:
+        console.print("Table I: no results on split 0 with 15 training cabinets")
+    console.print(f"report: {path}")
+
+
+def build(results: list[Result], policies: dict[str, Artifact], skipped: list[str], root: Path, out: Path,
+          vel_limit: float) -> tuple[str, list[str], list[list[str]], Provenance]:
+    """report.md's text (figures written to `out`), Table I's header and rows, and where each number came from."""
+    prov = Provenance()
+    header, rows = table_i(results, prov)
+    lines = ["# Decoupling skill learning from robotic control: reproduction report", "",
+             f"{len(results)} result configurations from `{root}`; of each, the newest artifact wins.", ""]
+    lines += section_table_i(header, rows)
+    lines += section_learning_curves(policies, out, prov)
+    lines += section_train_size(results, out, prov)
+    lines += section_table_ii(results, prov)
+    lines += section_ablations(results, prov)
+    lines += section_joint_velocities(results, out, prov, vel_limit)
+    lines += ["## Provenance", "", "Artifacts behind each number:", "", *prov.lines(), ""]
+    if skipped:
+        lines += ["Unreadable results artifacts (left out; rerun `decoup eval`): " + ", ".join(skipped) + ".", ""]
+    lines += ["Regenerate this report with:", "", "```", f"decoup report outputs_dir={root}", "```", ""]
+    return "\n".join(lines), header, rows, prov
+
+
+def run(cfg) -> int:
+    store = ArtifactStore(config.outputs_dir(cfg))
+    if not store.list("results"):
+        raise UserError(f"no results artifacts under {store.root / 'results'}", "run decoup eval first")
+    results, skipped = load_results(store)
+    policies = {a.manifest.get("agent", "floating_gripper"): a for a in store.list("policy")}  # newest of each agent
+    # Figures go to a scratch folder first: the artifact's parents must be known when it is opened.
+    with tempfile.TemporaryDirectory() as scratch:
+        text, header, rows, prov = build(results, policies, skipped, store.root, Path(scratch),
+                                         float(cfg.robot.arm_vel_limit))
+        with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=prov.parents) as w:
+            for png in Path(scratch).glob("*.png"):
+                shutil.copy(png, w.dir)
+            (w.dir / "report.md").write_text(text)
+            w.metrics.update(results=len(results), figures=sorted(p.name for p in Path(scratch).glob("*.png")))
+    _print(header, rows, store.root / KIND / w.run_id / "report.md")
+    return 0

@@ -1,0 +1,47 @@
+"""Vision in the loop: the two PointNet ensembles turn a fused point cloud into s_o, which replaces the object
+part of the policy's state (the paper's ee-v / robot-v). The agent's own part, s_ee, stays proprioception."""
+
+from __future__ import annotations
+
+import time
+
+import torch
+
+from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
+
+
+def cloud_tensor(pointcloud: dict) -> torch.Tensor:
+    """ManiSkill obs["pointcloud"] (after our sampling) -> the ensembles' input [b, n, 9]: xyz, rgb, masks."""
+    return torch.cat([pointcloud["xyz"], pointcloud["rgb"], pointcloud["mask"].float()], dim=-1).float()
+
+
+class StateEstimator:
+    def __init__(self, ensembles: dict):
+        self.static, self.dynamic = ensembles["static"], ensembles["dynamic"]
+        self.slices = LAYOUT.slices
+        self.last: dict[str, torch.Tensor] | None = None
+        self.infer_s: list[float] = []
+
+    @torch.no_grad()
+    def observe(self, pointcloud: dict) -> dict[str, torch.Tensor]:
+        """Estimate s_o from one cloud; remembered as the current estimate."""
+        t0 = time.perf_counter()
+        x = cloud_tensor(pointcloud)
+        est = {}
+        for ens, fields in ((self.static, STATIC), (self.dynamic, DYNAMIC)):
+            mean, _, _ = ens.predict(x)
+            i = 0
+            for f in fields:
+                n = self.slices[f].stop - self.slices[f].start
+                est[f] = mean[:, i:i + n]
+                i += n
+        self.infer_s.append(time.perf_counter() - t0)
+        self.last = est
+        return est
+
+    def substitute(self, state: torch.Tensor) -> torch.Tensor:
+        """The state vector [b, 61] with its object slices replaced by the current estimate."""
+        out = state.clone()
+        for f, v in (self.last or {}).items():
+            out[:, self.slices[f]] = v.to(out.dtype)
+        return out
