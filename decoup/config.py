@@ -147,6 +147,15 @@ class VisionConfig:
 
 
 @dataclass
+class PipelineConfig:
+    """`decoup pipeline`: train-rl -> collect -> train-vision -> eval -> report, skipping up-to-date steps."""
+
+    variants: list[str] = field(default_factory=lambda: ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot"])
+    splits: list[str] = field(default_factory=lambda: ["train", "test"])
+    test_episodes: int = 10  # held-out episodes collected on the test cabinets for the vision metrics (0: none)
+
+
+@dataclass
 class Config:
     preset_name: str = "quick"
     outputs_dir: str = "outputs"
@@ -161,9 +170,11 @@ class Config:
     eval: EvalConfig = field(default_factory=EvalConfig)
     collect: CollectConfig = field(default_factory=CollectConfig)
     vision: VisionConfig = field(default_factory=VisionConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     resume: bool = False  # continue the last checkpoint of a run with the same configuration
 
 
+VARIANTS = ("ee-s", "robot-s", "ee-v", "robot-v", "sac-robot")  # the paper's Table I rows we can run
 CHOICES = {
     "cabinets.source": ("procedural", "partnet"),
     "cabinets.split": ("train", "test", "all"),
@@ -284,6 +295,12 @@ def validate(cfg: DictConfig) -> None:
                         f"use names from {', '.join(BASE_JOINTS + ARM_JOINTS)}")
     if not cfg.eval.seeds:
         raise UserError("bad value for 'eval.seeds': empty", "give seeds, e.g. eval.seeds=[0,1,2]")
+    bad = [v for v in cfg.pipeline.variants if v not in VARIANTS]
+    if bad or not cfg.pipeline.variants:
+        raise UserError(f"bad value for 'pipeline.variants': {bad[0] if bad else 'empty'}",
+                        f"use some of {', '.join(VARIANTS)}")
+    if not cfg.pipeline.splits or any(s not in ("train", "test") for s in cfg.pipeline.splits):
+        raise UserError(f"bad value for 'pipeline.splits': {list(cfg.pipeline.splits)}", "use [train], [test] or [train,test]")
     if cfg.eval.record < 0:
         raise UserError(f"bad value for 'eval.record': {cfg.eval.record}", "use 0 (no recordings) or more")
     if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:

@@ -29,3 +29,5 @@ vision:
   epochs: 2
   batch_size: 4
   width: [16, 32]
+pipeline:
+  test_episodes: 1

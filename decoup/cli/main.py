@@ -207,6 +207,12 @@ def build_parser() -> argparse.ArgumentParser:
                  "(Fig. 5), random splits (Table II), controller and locked-joint ablations, joint velocities "
                  "(Fig. 6), and the artifact id behind every number; a 'report' artifact.", COMMON_FLAGS,
                  stage("report"))
+    _add_command(sub, "pipeline", "the whole experiment: train-rl, collect, train-vision, eval, report (resumable)",
+                 "Run train-rl (floating gripper, and SAC-robot when pipeline.variants has it), collect (train and "
+                 "test cabinets), train-vision, eval of every variant in pipeline.variants on every split in "
+                 "pipeline.splits, and report. A step whose configuration and inputs are unchanged since it last "
+                 "finished is skipped; a killed run re-run with the same command continues where it stopped.",
+                 COMMON_FLAGS + CABINET_FLAGS[1:3], stage("pipeline"))
     # No configuration: view reads a file, so it takes a path and no overrides.
     view = sub.add_parser("view", help="open an episode recording: .rrd in the rerun viewer, .mcap in Foxglove",
                           description="Open an episode recording: an .rrd in the rerun viewer (or, without a display, "

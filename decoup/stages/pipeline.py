@@ -1,0 +1,140 @@
+"""`decoup pipeline`: the whole experiment on one configuration, each step skipped when it is up to date.
+
+    train-rl (floating gripper) [+ train-rl (SAC-robot)] -> collect (train split) [+ collect (test split)]
+        -> train-vision -> eval (each variant x split) -> report
+
+A step's key hashes the configuration sections it reads and the ids of the artifacts it consumes; the ledger
+<outputs_dir>/pipeline/steps/<key>.json names the artifact a finished step produced. A step whose ledger entry
+resolves to a complete artifact is skipped, so re-running the command after a kill, or after changing only the
+evaluation settings, redoes only what changed. Interrupted training and collection continue from their
+checkpoints and complete shards (the steps run with resume=true).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+from dataclasses import dataclass, field
+
+from omegaconf import OmegaConf
+from rich.console import Console
+
+from decoup import config
+from decoup.artifacts import ArtifactStore, write_json_atomic
+from decoup.errors import UserError
+
+# Variant -> eval overrides (the policy is filled in per step).
+VARIANT_OVERRIDES = {
+    "ee-s": dict(agent="ee", state="truth"), "robot-s": dict(agent="robot", state="truth"),
+    "ee-v": dict(agent="ee", state="vision"), "robot-v": dict(agent="robot", state="vision"),
+    "sac-robot": dict(agent="robot", state="truth"),
+}
+
+
+@dataclass
+class Step:
+    name: str  # shown in the log and the ledger
+    module: str  # decoup.stages.<module>.run(cfg)
+    kind: str  # the artifact kind it produces
+    sections: tuple[str, ...]  # configuration sections it reads
+    overrides: dict = field(default_factory=dict)  # dotted key -> value, on top of the pipeline's config
+    parents: dict = field(default_factory=dict)  # artifact ids it consumes
+
+
+def derive(cfg, overrides: dict):
+    """The pipeline's configuration with one step's settings applied (and checked)."""
+    out = OmegaConf.merge(cfg, OmegaConf.from_dotlist([f"{k}={v}" for k, v in overrides.items()]))
+    config.validate(out)
+    return out
+
+
+def step_key(cfg, step: Step) -> str:
+    full = config.to_dict(derive(cfg, step.overrides))
+    for volatile in ("workers",):  # process counts change nothing in the results
+        for sec in ("rl", "eval", "collect"):
+            full[sec].pop(volatile, None)
+    d = dict(step=step.module, config={k: full[k] for k in step.sections}, parents=step.parents)
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+class Pipeline:
+    def __init__(self, cfg):
+        self.cfg = cfg
+        self.store = ArtifactStore(config.outputs_dir(cfg))
+        self.ledger = self.store.root / "pipeline" / "steps"
+        self.console = Console(stderr=True)
+        self.ran, self.skipped = [], []
+
+    def done(self, step: Step) -> str | None:
+        entry = self.ledger / f"{step_key(self.cfg, step)}.json"
+        if not entry.is_file():
+            return None
+        art_id = json.loads(entry.read_text())["artifact"]
+        try:
+            self.store.resolve(step.kind, art_id)
+        except UserError:  # deleted or corrupted since: redo the step
+            return None
+        return art_id
+
+    def run(self, step: Step) -> str:
+        art_id = self.done(step)
+        if art_id is not None:
+            self.console.print(f"[pipeline] {step.name}: up to date ({step.kind}/{art_id})", markup=False)
+            self.skipped.append(step.name)
+            return art_id
+        self.console.print(f"[pipeline] {step.name}: running", markup=False)
+        before = {a.id for a in self.store.list(step.kind)}
+        cfg = derive(self.cfg, step.overrides | {"resume": True})
+        importlib.import_module(f"decoup.stages.{step.module}").run(cfg)
+        new = [a for a in self.store.list(step.kind) if a.id not in before]
+        if not new:
+            raise UserError(f"pipeline step {step.name} wrote no {step.kind} artifact", "see the messages above")
+        art_id = new[-1].id
+        self.ledger.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(self.ledger / f"{step_key(self.cfg, step)}.json",
+                          dict(step=step.name, kind=step.kind, artifact=art_id, parents=step.parents))
+        self.ran.append(step.name)
+        return art_id
+
+
+TRAIN = ("seed", "device", "cabinets", "robot", "sim", "rl")
+COLLECT = ("seed", "cabinets", "robot", "sim", "collect")
+EVAL = ("seed", "cabinets", "robot", "sim", "eval")
+
+
+def run(cfg) -> int:
+    p = Pipeline(cfg)
+    variants, splits = list(cfg.pipeline.variants), list(cfg.pipeline.splits)
+    train = dict(**{"cabinets.split": "train"})
+    policy = p.run(Step("train-rl", "train_rl", "policy", TRAIN, train | {"rl.agent": "floating_gripper"}))
+    sac_robot = None
+    if "sac-robot" in variants:
+        sac_robot = p.run(Step("train-rl (SAC-robot)", "train_rl", "policy", TRAIN,
+                               train | {"rl.agent": "mobile_panda", "rl.demo_episodes": 0}))
+    vision = None
+    if any(v.endswith("-v") for v in variants):
+        skill = policy if cfg.collect.skill != "oracle" else "oracle"
+        parents = {} if skill == "oracle" else {"policy": policy}
+        dataset = p.run(Step("collect", "collect", "dataset", COLLECT, train | {"collect.skill": skill}, parents))
+        test_ds = ""
+        if cfg.pipeline.test_episodes:
+            test_ds = p.run(Step("collect (test cabinets)", "collect", "dataset", COLLECT,
+                                 {"cabinets.split": "test", "collect.skill": skill,
+                                  "collect.episodes": cfg.pipeline.test_episodes}, parents))
+        vision = p.run(Step("train-vision", "train_vision", "vision", ("seed", "vision"),
+                            {"vision.dataset": dataset, "vision.test_dataset": test_ds},
+                            dict(dataset=dataset, test_dataset=test_ds)))
+    for variant in variants:
+        for split in splits:
+            skill = sac_robot if variant == "sac-robot" else policy
+            over = {f"eval.{k}": v for k, v in VARIANT_OVERRIDES[variant].items()}
+            over |= {"eval.policy": skill, "cabinets.split": split}
+            parents = dict(policy=skill)
+            if variant.endswith("-v"):
+                over["eval.vision"] = vision
+                parents["vision"] = vision
+            p.run(Step(f"eval {variant} {split}", "evaluate", "results", EVAL, over, parents))
+    importlib.import_module("decoup.stages.report").run(cfg)
+    Console().print(f"pipeline: {len(p.ran)} steps run, {len(p.skipped)} up to date")
+    return 0

@@ -1,0 +1,43 @@
+"""decoup pipeline: end to end on the smoke preset, resumed after a kill, up-to-date steps skipped."""
+
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+
+from decoup.artifacts import ArtifactStore
+from tests.conftest import DECOUP, REPO, run_cli
+
+pytestmark = pytest.mark.sim
+
+ARGS = ("pipeline", "preset=smoke", "sim.max_episode_steps=20", "pipeline.variants=[ee-s,robot-v]",
+        "pipeline.splits=[test]")
+
+
+def test_pipeline_resumes_after_a_kill_and_skips_what_is_up_to_date(tmp_path):
+    # Kill the first run as soon as its first artifact (the policy) is published.
+    proc = subprocess.Popen([*DECOUP, *ARGS, f"outputs_dir={tmp_path}"], cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and not ArtifactStore(tmp_path).list("policy"):
+        time.sleep(0.5)
+    assert proc.poll() is None, "the pipeline ended before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    policy = ArtifactStore(tmp_path).resolve("policy").id
+
+    again = run_cli(*ARGS, f"outputs_dir={tmp_path}")
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert f"[pipeline] train-rl: up to date (policy/{policy})" in again.stderr
+    store = ArtifactStore(tmp_path)
+    assert len(store.list("policy")) == 1  # not trained twice
+    assert [a.manifest["variant"] for a in store.list("results")] == ["ee-s", "robot-v"]
+    robot_v = store.list("results")[1]
+    assert robot_v.manifest["parents"] == {"policy": policy, "vision": store.resolve("vision").id}
+    assert "| robot-v |" in store.resolve("report").file("report.md").read_text()
+
+    third = run_cli(*ARGS, f"outputs_dir={tmp_path}")
+    assert third.returncode == 0 and "pipeline: 0 steps run, 6 up to date" in third.stdout
+    assert len(ArtifactStore(tmp_path).list("results")) == 2
