@@ -153,6 +153,7 @@ class PipelineConfig:
     variants: list[str] = field(default_factory=lambda: ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot"])
     splits: list[str] = field(default_factory=lambda: ["train", "test"])
     test_episodes: int = 10  # held-out episodes collected on the test cabinets for the vision metrics (0: none)
+    report: bool = True  # end with `decoup report` (a sweep writes one report after its last job)
 
 
 @dataclass

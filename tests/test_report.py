@@ -139,3 +139,16 @@ def test_missing_inputs_name_their_commands(tmp_path):
 
 def test_empty_store_is_one_line_exit_2(tmp_path):
     assert_user_error(run_cli("report", f"outputs_dir={tmp_path}"), "no results artifacts under", "run decoup eval first")
+
+
+def test_training_seeds_are_pooled_with_a_ci(tmp_path):
+    """Runs that differ only in their training seed form one cell: the mean and t-interval across those seeds."""
+    from decoup.stages.report import Result, _one
+
+    rs = [Result(id=f"r{s}", path=tmp_path, variant="ee-s", controller=None, split="test", train_size=5, split_id=0,
+                 locked=(), agg=dict(success_rate=x, mean_length=100.0, episodes=10), seed=s)
+          for s, x in ((0, 0.5), (1, 0.7), (2, 0.6))]
+    cell = _one(rs, variant="ee-s", split="test")
+    assert cell.agg["success_rate"] == pytest.approx(0.6)
+    assert cell.agg["success_ci95"] == pytest.approx(4.303 * 0.1 / np.sqrt(3), rel=1e-3)
+    assert cell.agg["episodes"] == 30 and cell.id == "r0, r1, r2"

@@ -86,6 +86,12 @@ def stage(name: str) -> Callable:
 
     return run
 
+def cmd_sweep(args):
+    from decoup import sweep
+
+    return sweep.run(list(args.overrides))
+
+
 def cmd_doctor(args):
     from decoup import doctor
 
@@ -213,6 +219,16 @@ def build_parser() -> argparse.ArgumentParser:
                  "pipeline.splits, and report. A step whose configuration and inputs are unchanged since it last "
                  "finished is skipped; a killed run re-run with the same command continues where it stopped.",
                  COMMON_FLAGS + CABINET_FLAGS[1:3], stage("pipeline"))
+    sweep = sub.add_parser("sweep", help="hydra multirun: one pipeline job per combination, then one report",
+                           description="Run `decoup pipeline` for every combination of comma-separated override "
+                                       "values (hydra multirun, conf/sweep.yaml: variants [ee-s] unless overridden), "
+                                       "on local processes (hydra-joblib-launcher) or SLURM "
+                                       "(hydra/launcher=submitit_slurm), then write one report over all jobs.",
+                           epilog="e.g. decoup sweep cabinets.train_size=5,10,15 seed=0,1,2  (Fig. 5)\n"
+                                  "     decoup sweep cabinets.split_id=1,2,3 seed=0,1,2  (Table II)",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep.add_argument("overrides", nargs="*", metavar="key=v1,v2", help="hydra overrides; commas sweep")
+    sweep.set_defaults(run=cmd_sweep)
     # No configuration: view reads a file, so it takes a path and no overrides.
     view = sub.add_parser("view", help="open an episode recording: .rrd in the rerun viewer, .mcap in Foxglove",
                           description="Open an episode recording: an .rrd in the rerun viewer (or, without a display, "

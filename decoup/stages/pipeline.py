@@ -135,6 +135,7 @@ def run(cfg) -> int:
                 over["eval.vision"] = vision
                 parents["vision"] = vision
             p.run(Step(f"eval {variant} {split}", "evaluate", "results", EVAL, over, parents))
-    importlib.import_module("decoup.stages.report").run(cfg)
+    if cfg.pipeline.report:
+        importlib.import_module("decoup.stages.report").run(cfg)
     Console().print(f"pipeline: {len(p.ran)} steps run, {len(p.skipped)} up to date")
     return 0

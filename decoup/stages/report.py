@@ -11,7 +11,7 @@ import csv
 import json
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -61,10 +61,11 @@ class Result:
     split_id: int
     locked: tuple[str, ...]
     agg: dict
+    seed: int = 0  # the training seed (the run's top-level seed); one result per seed, pooled by `_one`
 
     @property
     def group(self) -> tuple:
-        return self.variant, self.controller, self.split, self.train_size, self.split_id, self.locked
+        return self.variant, self.controller, self.split, self.train_size, self.split_id, self.locked, self.seed
 
     @property
     def label(self) -> str:
@@ -82,7 +83,8 @@ def _result(art: Artifact) -> Result:
     info = json.loads(art.file("eval_info.json").read_text())
     return Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
                   split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
-                  locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"])
+                  locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"],
+                  seed=int(art.manifest.get("config", {}).get("seed", 0)))
 
 
 def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
@@ -148,8 +150,17 @@ def _split_cells(prov: Provenance, where: str, train: Result | None, test: Resul
 
 
 def _one(results: list[Result], **want) -> Result | None:
+    """The result of one cell; runs with several training seeds pooled: mean and 95% CI across those seeds."""
     found = find(results, **want)
-    return found[0] if found else None
+    if len(found) <= 1:
+        return found[0] if found else None
+    from decoup.stages.evaluate import mean_ci95
+
+    succ, succ_ci = mean_ci95([_num(r.agg.get("success_rate")) for r in found])
+    length, length_ci = mean_ci95([_num(r.agg.get("mean_length")) for r in found])
+    agg = dict(success_rate=succ, success_ci95=succ_ci, mean_length=length, mean_length_ci95=length_ci,
+               episodes=sum(int(r.agg.get("episodes", 0)) for r in found), training_seeds=[r.seed for r in found])
+    return replace(found[0], id=", ".join(r.id for r in found), agg=agg, seed=-1)
 
 
 def _paper_cells(ref: tuple | None) -> list[str]:
@@ -177,7 +188,8 @@ def section_table_i(header: list[str], rows: list[list[str]]) -> list[str]:
     if not rows:
         return out + ["No results on the fixed split (split 0) with 15 training cabinets: run `decoup eval --split "
                       "train` and `decoup eval --split test` (add `--agent robot` for robot-s).", ""]
-    return out + ["Mean over evaluation seeds ± 95% t-interval half-width (none with one seed); robot variants under "
+    return out + ["Mean ± 95% t-interval half-width across training seeds where several were run, else across "
+                  "evaluation seeds (none with one seed); robot variants under "
                   "the QP controller; the paper's numbers beside ours.", ""] + md_table(header, rows)
 
 
@@ -223,7 +235,7 @@ def section_train_size(results: list[Result], out: Path, prov: Provenance) -> li
     sizes = sorted({r.train_size for r in pool})
     series, rows = {}, []
     for v in VARIANTS:
-        by_size = {r.train_size: r for r in find(pool, variant=v)}
+        by_size = {n: _one(pool, variant=v, train_size=n) for n in sizes if find(pool, variant=v, train_size=n)}
         if not by_size:
             continue
         series[v] = [(n, _num(r.agg.get("success_rate")), _num(r.agg.get("success_ci95"))) for n, r in by_size.items()]
@@ -233,7 +245,7 @@ def section_train_size(results: list[Result], out: Path, prov: Provenance) -> li
                           if n in by_size else "—" for n in sizes)])
     train_size_curve(series, out / "train_size.png")
     return lines + ["Success on the test cabinets against the number of training cabinets; error bars: 95% "
-                    "t-interval across seeds.", "", "![training-set size](train_size.png)", ""] + \
+                    "t-interval across training seeds where several were run, else across evaluation seeds.", "", "![training-set size](train_size.png)", ""] + \
         md_table(["variant", *(f"{n} cabinets" for n in sizes)], rows)
 
 
