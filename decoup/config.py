@@ -94,6 +94,7 @@ class RLConfig:
     demo_episodes: int = 0
     demo_ratio: float = 0.5
     critic_layer_norm: bool = False  # LayerNorm in the Q networks (RLPD: curbs over-estimation off the data)
+    relative_features: bool = True  # append handle-to-finger vectors to the networks' input (decoup/rl/features.py)
     workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
     eval_episodes: int = 10

@@ -83,6 +83,7 @@ class VisionDriver:
 
     def reset(self) -> None:
         self.driver.reset()
+        self.estimator.reset()
 
     def get_state(self):
         return self.driver.get_state()

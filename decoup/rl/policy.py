@@ -15,7 +15,8 @@ SCHEMA_VERSION = 1
 class Policy:
     def __init__(self, payload: dict, device="cpu"):
         self.meta = {k: v for k, v in payload.items() if k != "actor"}
-        self.actor = make_actor(payload["obs_dim"], payload["act_dim"], payload["hidden"], device)
+        self.actor = make_actor(payload["obs_dim"], payload["act_dim"], payload["hidden"], device,
+                                features=payload.get("features", False))
         self.actor.load_state_dict(payload["actor"])
         self.actor.eval()
         self.device = device

@@ -19,6 +19,7 @@ from torchrl.modules.distributions import TanhNormal
 from torchrl.objectives import SoftUpdate
 from torchrl.objectives.sac import SACLoss
 
+from decoup.rl.features import QNet, RelativeFeatures
 from decoup.rl.torchrl_env import DrawerEnv
 
 
@@ -59,9 +60,11 @@ def make_eval_env(cfg, cabinets):
     return DrawerEnv(cfg, agent=cfg.rl.agent, cabinets=cabinets, reward_shift=cfg.rl.reward_shift, num_envs=1)
 
 
-def make_actor(obs_dim: int, act_dim: int, hidden: list[int], device) -> ProbabilisticActor:
-    net = nn.Sequential(MLP(in_features=obs_dim, num_cells=list(hidden), out_features=2 * act_dim,
-                            activation_class=nn.ReLU, device=device),
+def make_actor(obs_dim: int, act_dim: int, hidden: list[int], device, features: bool = False) -> ProbabilisticActor:
+    front = [RelativeFeatures(obs_dim)] if features else []
+    in_dim = front[0].out_dim if features else obs_dim
+    net = nn.Sequential(*front, MLP(in_features=in_dim, num_cells=list(hidden), out_features=2 * act_dim,
+                                    activation_class=nn.ReLU, device=device),
                         NormalParamExtractor(scale_mapping="biased_softplus_1.0", scale_lb=1e-4))
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
     low = -torch.ones(act_dim, device=device)
@@ -71,11 +74,14 @@ def make_actor(obs_dim: int, act_dim: int, hidden: list[int], device) -> Probabi
                               default_interaction_type=InteractionType.RANDOM, return_log_prob=False)
 
 
-def make_qvalue(obs_dim: int, act_dim: int, hidden: list[int], device, layer_norm: bool = False) -> ValueOperator:
+def make_qvalue(obs_dim: int, act_dim: int, hidden: list[int], device, layer_norm: bool = False,
+                features: bool = False) -> ValueOperator:
     norm = dict(norm_class=nn.LayerNorm, norm_kwargs=[{"normalized_shape": w} for w in hidden]) if layer_norm else {}
-    net = MLP(in_features=obs_dim + act_dim, num_cells=list(hidden), out_features=1, activation_class=nn.ReLU,
-              device=device, **norm)
-    return ValueOperator(module=net, in_keys=["action", "observation"])
+    feats = RelativeFeatures(obs_dim) if features else None
+    in_dim = (feats.out_dim if feats else obs_dim) + act_dim
+    net = MLP(in_features=in_dim, num_cells=list(hidden), out_features=1, activation_class=nn.ReLU, device=device,
+              **norm)
+    return ValueOperator(module=QNet(feats, net) if feats else net, in_keys=["action", "observation"])
 
 
 def make_loss(cfg, actor, qvalue, act_dim: int, deactivate_vmap: bool = False):

@@ -92,8 +92,10 @@ class Trainer:
         self.eval_env = sac.make_eval_env(cfg, specs)
         self.obs_dim = self.eval_env.observation_spec["observation"].shape[-1]
         self.act_dim = self.eval_env.action_spec.shape[-1]
-        self.actor = sac.make_actor(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device)
-        qvalue = sac.make_qvalue(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device, cfg.rl.critic_layer_norm)
+        feats = cfg.rl.relative_features
+        self.actor = sac.make_actor(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device, features=feats)
+        qvalue = sac.make_qvalue(self.obs_dim, self.act_dim, cfg.rl.hidden, self.device, cfg.rl.critic_layer_norm,
+                                 features=feats)
         self.loss, self.target = sac.make_loss(cfg, self.actor, qvalue, self.act_dim)
         self.optims = sac.make_optimizers(cfg, self.loss)
         self.buffer = sac.make_replay_buffer(cfg, scratch_dir=work / "buffer-scratch")
@@ -238,7 +240,8 @@ class Trainer:
         final = self.rows[-1] if self.rows else {}
         with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg)) as w:
             torch.save(dict(actor=self.actor.state_dict(), obs_dim=self.obs_dim, act_dim=self.act_dim,
-                            hidden=list(cfg.rl.hidden), agent=cfg.rl.agent, state_layout=layout.version),
+                            hidden=list(cfg.rl.hidden), agent=cfg.rl.agent, state_layout=layout.version,
+                            features=bool(cfg.rl.relative_features)),
                        w.dir / "policy.pt")
             with open(w.dir / "metrics.csv", "w", newline="") as f:
                 writer = csv.DictWriter(f, fieldnames=LOG_FIELDS)
