@@ -43,8 +43,9 @@ def test_smoke_trains_and_writes_a_loadable_policy(tmp_path):
 
 
 def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):
+    # With one oracle demonstration: its buffer is checkpointed too, and its steps earn no updates.
     args = ["preset=smoke", f"outputs_dir={tmp_path}", "rl.total_steps=600", "rl.checkpoint_every=100",
-            "rl.workers=1"]
+            "rl.workers=1", "rl.demo_episodes=1"]
     cfg = config.load(args)
     ckpt = checkpoint_dir(cfg)
     proc = subprocess.Popen([sys.executable, "-m", "decoup.cli.main", "train-rl", *args], cwd=REPO,
@@ -67,8 +68,8 @@ def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "resumed from ckpt-" in resumed.stderr
     m = ArtifactStore(tmp_path).resolve("policy").manifest["metrics"]
-    assert m["env_steps"] == 600
-    assert m["updates"] == updates_due(cfg, 600)
+    assert 0 < m["demo_steps"] <= 200 and 600 <= m["env_steps"] < 600 + 50  # whole collector batches
+    assert m["updates"] == updates_due(cfg, m["env_steps"], m["demo_steps"])
     rows = list(csv.DictReader(open(ArtifactStore(tmp_path).resolve("policy").file("metrics.csv"))))
     steps = [int(r["env_steps"]) for r in rows]
     assert steps == sorted(set(steps))
@@ -91,6 +92,8 @@ def test_seeded_runs_repeat(tmp_path):
     (["rl.hidden=[]"], "rl.hidden"),
     (["rl.gamma=1.5"], "rl.gamma"),
     (["--device", "tpu"], "device"),
+    (["rl.demo_ratio=1.5"], "rl.demo_ratio"),
+    (["rl.demo_episodes=3", "rl.agent=mobile_panda"], "rl.demo_episodes"),
 ])
 def test_bad_options_fail_with_one_line(tmp_path, args, needle):
     assert_user_error(run_cli("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)

@@ -249,7 +249,8 @@ class Trainer:
                 writer.writerows(self.rows)
             learning_curve(self.rows, w.dir / "learning_curve.png",
                            title=f"SAC, {cfg.rl.agent}, {len(self.specs)} cabinets")
-            w.metrics.update(env_steps=c["env_steps"], updates=c["updates"], episodes=c["episodes"],
+            w.metrics.update(env_steps=c["env_steps"], demo_steps=c.get("demo_steps", 0), updates=c["updates"],
+                             episodes=c["episodes"],
                              wall_s=round(c["wall_s"], 1), cabinets=[s.id for s in self.specs],
                              eval_success=final.get("eval_success"), eval_return=final.get("eval_return"),
                              eval_length=final.get("eval_length"))

@@ -1,0 +1,55 @@
+"""The SAC networks' relative features and the vision estimator that feeds s_o to the policy (no simulator)."""
+
+import torch
+
+from decoup.rl.features import SCALE, RelativeFeatures
+from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
+from decoup.vision.estimator import StateEstimator
+from decoup.vision.pointnet import Ensemble
+
+SIZES = dict(LAYOUT.fields)
+
+
+def _state(**parts) -> torch.Tensor:
+    full = {name: torch.zeros(1, n) for name, n in LAYOUT.fields} | {k: torch.tensor([v]) for k, v in parts.items()}
+    return LAYOUT.pack(full)
+
+
+def test_relative_features_are_handle_minus_fingers_in_decimetres():
+    s = _state(handle_pose=[1.0, 2.0, 3.0, 1, 0, 0, 0], handle_open_pose=[0.5, 2.0, 3.0, 1, 0, 0, 0],
+               finger_pos=[1.0, 2.0, 3.04, 1.0, 2.0, 2.96])
+    out = RelativeFeatures(LAYOUT.dim)(s)
+    assert out.shape == (1, LAYOUT.dim + 15) and torch.equal(out[:, :LAYOUT.dim], s)
+    rel = out[0, LAYOUT.dim:].reshape(5, 3) / SCALE
+    expect = torch.tensor([[0, 0, -0.04], [0, 0, 0.04], [0, 0, 0], [0, 0, 0.08], [-0.5, 0, 0]])
+    assert torch.allclose(rel, expect, atol=1e-5)
+
+
+class Counting(Ensemble):
+    calls = 0
+
+    def predict(self, pts):
+        Counting.calls += 1
+        return super().predict(pts)
+
+
+def test_estimator_replaces_only_the_object_part_and_runs_static_once_per_episode():
+    torch.manual_seed(0)
+    static = Counting(2, sum(SIZES[f] for f in STATIC), (8, 16), (16,))
+    dynamic = Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8, 16), (16,))
+    est = StateEstimator({"static": static, "dynamic": dynamic})
+    cloud = dict(xyz=torch.rand(1, 1200, 3), rgb=torch.rand(1, 1200, 3), mask=torch.rand(1, 1200, 3) > 0.5)
+    Counting.calls = 0
+    for _ in range(3):
+        est.observe(cloud)
+    assert Counting.calls == 1 and len(est.infer_s) == 2  # per-step timings leave out the episode's first cloud
+    state = torch.randn(1, LAYOUT.dim)
+    out = est.substitute(state)
+    sl = LAYOUT.slices
+    for f in STATIC + DYNAMIC:
+        assert torch.equal(out[:, sl[f]], est.last[f]) and not torch.equal(out[:, sl[f]], state[:, sl[f]])
+    for f in ("vq_pos", "vq_vel", "finger_pos", "finger_vel"):
+        assert torch.equal(out[:, sl[f]], state[:, sl[f]])  # proprioception stays true
+    est.reset()
+    est.observe(cloud)
+    assert Counting.calls == 2
