@@ -109,6 +109,7 @@ class EvalConfig:
     state: str = "truth"  # truth: ground-truth object state | vision: s_o from the PointNet ensembles (ee-v, robot-v)
     policy: str = "latest"  # a policy artifact: run id, path or latest; or "oracle" (the scripted opener)
     vision: str = "latest"  # the vision artifact for state=vision
+    il_policy: str = ""  # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
     workers: int = 1  # processes; episodes are seeded, so results do not depend on it
     record: int = 0  # record the first N episodes (seed eval.seeds[0]) as rerun .rrd + MCAP files
     controller: str = "qp"  # qp (the paper) | qp_uniform (C = I, no look-ahead) | ik (plain velocity IK)
@@ -130,6 +131,7 @@ class CollectConfig:
     max_steps: int = 200  # frames per episode at most
     controller: str = "qp"
     workers: int = 1  # processes, one shard at a time each
+    demos: bool = False  # also record the robot's applied 13-D action, reward and done per frame (train-il's input)
 
 
 @dataclass
@@ -145,6 +147,26 @@ class VisionConfig:
     val_fraction: float = 0.2  # of episodes
     patience: int = 5
     width: list[int] = field(default_factory=lambda: [64, 128, 256])
+
+
+@dataclass
+class ILConfig:
+    """`decoup train-il`: BC-robot and BCQ-robot, the robot's 13-D action from point cloud + proprioception."""
+
+    algo: str = "bc"  # bc (behaviour cloning, MSE) | bcq (batch-constrained Q-learning)
+    dataset: str = "latest"  # a dataset artifact recorded with collect.demos=true
+    steps: int = 5_000  # gradient steps
+    batch_size: int = 64
+    lr: float = 3e-4
+    hidden: list[int] = field(default_factory=lambda: [256, 256])  # MLP heads (policy, VAE, perturbation, Q)
+    width: list[int] = field(default_factory=lambda: [64, 128, 256])  # PointNet per-point layers
+    feature_dim: int = 128  # point-cloud feature size
+    gamma: float = 0.97  # bcq: discount
+    tau: float = 0.005  # bcq: polyak rate of the target networks
+    phi: float = 0.05  # bcq: the perturbation network's largest change to a generated action
+    lmbda: float = 0.75  # bcq: weight of min over max of the twin target Qs
+    samples: int = 10  # bcq: actions drawn from the VAE per state (targets and acting)
+    checkpoint_every: int = 1_000
 
 
 @dataclass
@@ -172,6 +194,7 @@ class Config:
     eval: EvalConfig = field(default_factory=EvalConfig)
     collect: CollectConfig = field(default_factory=CollectConfig)
     vision: VisionConfig = field(default_factory=VisionConfig)
+    il: ILConfig = field(default_factory=ILConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     resume: bool = False  # continue the last checkpoint of a run with the same configuration
 
@@ -193,13 +216,16 @@ CHOICES = {
     "eval.state": ("truth", "vision"),
     "eval.controller": ("qp", "qp_uniform", "ik"),
     "collect.controller": ("qp", "qp_uniform", "ik"),
+    "il.algo": ("bc", "bcq"),
 }
 POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_envs", "sim.max_episode_steps",
             "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
             "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
             "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.workers", "eval.lookahead_k",
             "collect.episodes", "collect.episodes_per_shard", "collect.max_steps", "collect.workers",
-            "vision.members", "vision.epochs", "vision.batch_size", "vision.lr", "vision.patience")
+            "vision.members", "vision.epochs", "vision.batch_size", "vision.lr", "vision.patience",
+            "il.steps", "il.batch_size", "il.lr", "il.feature_dim", "il.gamma", "il.tau", "il.phi", "il.samples",
+            "il.checkpoint_every")
 
 
 def _register_schema() -> None:
@@ -281,6 +307,13 @@ def validate(cfg: DictConfig) -> None:
         raise UserError("bad value for 'rl.warmup_steps' or 'rl.utd': must be >= 0", "e.g. rl.warmup_steps=1000 rl.utd=0.5")
     if not cfg.rl.hidden or min(cfg.rl.hidden) <= 0:
         raise UserError(f"bad value for 'rl.hidden': {list(cfg.rl.hidden)}", "give layer widths, e.g. rl.hidden=[256,256]")
+    for key in ("il.hidden", "il.width"):
+        widths = list(OmegaConf.select(cfg, key))
+        if not widths or min(widths) <= 0:
+            raise UserError(f"bad value for '{key}': {widths}", f"give layer widths, e.g. {key}=[64,64]")
+    if cfg.il.gamma >= 1 or not 0.0 <= cfg.il.lmbda <= 1.0 or cfg.il.tau > 1:
+        raise UserError(f"bad value for 'il.gamma' ({cfg.il.gamma}), 'il.lmbda' ({cfg.il.lmbda}) or 'il.tau' "
+                        f"({cfg.il.tau})", "use gamma in (0, 1), lmbda in [0, 1], tau in (0, 1]")
     if cfg.rl.gamma >= 1:
         raise UserError(f"bad value for 'rl.gamma': {cfg.rl.gamma}", "use a discount in (0, 1)")
     if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:

@@ -127,7 +127,10 @@ TRAIN_RL_FLAGS: list[Flag] = [
 
 EVAL_FLAGS: list[Flag] = [
     ("--agent", "eval.agent", "ee (the floating gripper) | robot (the mobile Panda tracking it)"),
-    ("--state", "eval.state", "truth (ground-truth object state)"),
+    ("--state", "eval.state", "truth (ground-truth object state) | vision (s_o from the PointNet ensembles)"),
+    ("--vision", "eval.vision", "vision artifact for --state vision: run id, path, latest"),
+    ("--workers", "eval.workers", "processes (seeded episodes: same records for any count)"),
+    ("--record", "eval.record", "record the first N episodes as rerun .rrd + MCAP"),
     ("--policy", "eval.policy", "policy artifact: run id, path, latest; or oracle"),
     ("--controller", "eval.controller", "qp (the paper) | qp_uniform | ik"),
     ("--episodes", "eval.episodes", "episodes per seed"),
@@ -194,8 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_command(sub, "eval", "evaluate a skill on the floating gripper (ee) or the robot (robot) on a split",
                  "Run a policy artifact (or the oracle) for eval.episodes episodes per seed in eval.seeds on the "
                  "cabinets of the split. With --agent robot the mobile Panda tracks the floating gripper through "
-                 "the whole-body QP (--controller); per-episode records and aggregates with 95% confidence "
-                 "intervals go to a 'results' artifact.", COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, stage("evaluate"))
+                 "the whole-body QP (--controller); with --state vision the policy's object state comes from the "
+                 "PointNet ensembles (ee-v, robot-v). Per-episode records, aggregates with 95% confidence intervals "
+                 "across seeds, joint-velocity traces and --record recordings go to a 'results' artifact.", COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, stage("evaluate"))
     _add_command(sub, "collect", "record point-cloud / object-state frames of the robot following the skill (MCAP)",
                  "The mobile Panda follows the floating gripper (the skill plus collect.noise exploration noise) on "
                  "cabinets of the split from randomized start poses. Each step pairs the fused 1200-point cloud "

@@ -1,7 +1,10 @@
 """MCAP shards of robot frames, in schemas Foxglove renders: the fused point cloud as `foxglove.PointCloud`
 (x, y, z float32, r, g, b, a uint8, three mask bytes), the robot's hand and the floating gripper's hand as
 `foxglove.FrameTransform`, and the object state as a JSON-schema message whose fields are the named slices of
-the state layout. JSON encoding throughout (bytes as base64), so any MCAP reader can decode it.
+the state layout. JSON encoding throughout (bytes as base64), so any MCAP reader can decode it. Demonstration
+shards (`collect.demos=true`) add `/action` per frame: the robot's 13-D normalized action applied after that
+observation, the reward and terminated/truncated it earned, and the robot's state vector (imitation learning's
+input); it is written just before the frame's `/object_state`, which closes a frame.
 
 Writing goes to `<name>.tmp` and is renamed when the shard is finished: a shard file without `.tmp` is complete.
 """
@@ -52,6 +55,14 @@ def state_schema(layout, fields: tuple[str, ...]) -> dict:
                                   "maxItems": sizes[f]} for f in fields}}}
 
 
+def action_schema(robot_layout, act_dim: int) -> dict:
+    nums = lambda n: {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n}  # noqa: E731
+    return {"title": f"decoup.RobotAction ({robot_layout.version})", "type": "object",
+            "properties": {"timestamp": _TIME, "episode": {"type": "integer"}, "step": {"type": "integer"},
+                           "action": nums(act_dim), "reward": {"type": "number"}, "terminated": {"type": "boolean"},
+                           "truncated": {"type": "boolean"}, "robot_state": nums(robot_layout.dim)}}
+
+
 def _time(t_ns: int) -> dict:
     return {"sec": int(t_ns // 1_000_000_000), "nsec": int(t_ns % 1_000_000_000)}
 
@@ -89,7 +100,8 @@ def _transform(t_ns, parent, child, p, q_wxyz) -> dict:
 class ShardWriter:
     """One MCAP shard: frames of whole episodes. Use as a context manager; it is complete only on clean exit."""
 
-    def __init__(self, path: Path, layout, state_fields: tuple[str, ...]):
+    def __init__(self, path: Path, layout, state_fields: tuple[str, ...], robot_layout=None, act_dim: int = 13):
+        """robot_layout: record `/action` (demonstrations) with robot state vectors of that layout."""
         from mcap.writer import Writer
 
         self.path, self.tmp = Path(path), Path(f"{path}.tmp")
@@ -104,6 +116,9 @@ class ShardWriter:
         self.ch = dict(points=self.w.register_channel("/robot/points", "json", pc),
                        tf=self.w.register_channel("/tf", "json", tf),
                        state=self.w.register_channel("/object_state", "json", st))
+        if robot_layout is not None:
+            ac = self.w.register_schema("decoup.RobotAction", "jsonschema", js(action_schema(robot_layout, act_dim)))
+            self.ch["action"] = self.w.register_channel("/action", "json", ac)
         self.frames = 0
         self.seq = 0
 
@@ -112,11 +127,19 @@ class ShardWriter:
                            data=json.dumps(msg).encode())
         self.seq += 1
 
-    def write_frame(self, t_ns: int, episode: int, step: int, xyz, rgb, mask, state: dict, robot_hand, gripper_hand):
-        """robot_hand / gripper_hand: (position [3], quaternion wxyz [4]) in the world frame."""
+    def write_frame(self, t_ns: int, episode: int, step: int, xyz, rgb, mask, state: dict, robot_hand, gripper_hand,
+                    action: dict | None = None):
+        """robot_hand / gripper_hand: (position [3], quaternion wxyz [4]) in the world frame; action (demonstration
+        shards): {action [13], reward, terminated, truncated, robot_state [robot layout dim]}."""
         self._add("points", t_ns, pointcloud_message(t_ns, xyz, rgb, mask))
         self._add("tf", t_ns, _transform(t_ns, "world", "robot_hand", *robot_hand))
         self._add("tf", t_ns, _transform(t_ns, "world", "floating_gripper", *gripper_hand))
+        if action is not None:
+            self._add("action", t_ns, {"timestamp": _time(t_ns), "episode": episode, "step": step,
+                                       "action": [float(x) for x in np.ravel(action["action"])],
+                                       "reward": float(action["reward"]), "terminated": bool(action["terminated"]),
+                                       "truncated": bool(action["truncated"]),
+                                       "robot_state": [float(x) for x in np.ravel(action["robot_state"])]})
         self._add("state", t_ns, {"timestamp": _time(t_ns), "episode": episode, "step": step,
                                   **{k: [float(x) for x in np.ravel(state[k])] for k in self.fields}})
         self.frames += 1
@@ -142,21 +165,28 @@ class ShardWriter:
 
 
 def read_frames(path: Path) -> Iterator[dict]:
-    """Frames of a shard in order: {t_ns, episode, step, xyz, rgb, mask, state: {field: array}}."""
+    """Frames of a shard in order: {t_ns, episode, step, xyz, rgb, mask, state: {field: array}}, and in
+    demonstration shards action: {action, reward, terminated, truncated, robot_state}."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
-        points = None
+        points, action = None, None
         for schema, channel, message in make_reader(f).iter_messages():
             msg = json.loads(message.data)
             if channel.topic == "/robot/points":
                 points = decode_points(base64.b64decode(msg["data"]))
+            elif channel.topic == "/action":
+                action = {k: np.asarray(msg[k], dtype=np.float32) if k in ("action", "robot_state") else msg[k]
+                          for k in ("action", "reward", "terminated", "truncated", "robot_state")}
             elif channel.topic == "/object_state":
                 state = {k: np.asarray(v, dtype=np.float32) for k, v in msg.items()
                          if k not in ("timestamp", "episode", "step")}
                 xyz, rgb, mask = points
-                yield dict(t_ns=message.log_time, episode=msg["episode"], step=msg["step"], xyz=xyz, rgb=rgb,
-                           mask=mask, state=state)
+                frame = dict(t_ns=message.log_time, episode=msg["episode"], step=msg["step"], xyz=xyz, rgb=rgb,
+                             mask=mask, state=state)
+                if action is not None:
+                    frame["action"], action = action, None
+                yield frame
 
 
 def shard_metadata(path: Path) -> dict[str, dict]:
