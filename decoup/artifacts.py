@@ -40,6 +40,7 @@ PRODUCERS: dict[str, str] = {
     "report": "decoup report",
     "dataset": "decoup collect",
     "vision": "decoup train-vision",
+    "il-policy": "decoup train-il",
 }
 
 

@@ -155,8 +155,8 @@ class ILConfig:
 
     algo: str = "bc"  # bc (behaviour cloning, MSE) | bcq (batch-constrained Q-learning)
     dataset: str = "latest"  # a dataset artifact recorded with collect.demos=true
-    steps: int = 5_000  # gradient steps
-    batch_size: int = 64
+    steps: int = 2_000  # gradient steps
+    batch_size: int = 32
     lr: float = 3e-4
     hidden: list[int] = field(default_factory=lambda: [256, 256])  # MLP heads (policy, VAE, perturbation, Q)
     width: list[int] = field(default_factory=lambda: [64, 128, 256])  # PointNet per-point layers
@@ -166,7 +166,7 @@ class ILConfig:
     phi: float = 0.05  # bcq: the perturbation network's largest change to a generated action
     lmbda: float = 0.75  # bcq: weight of min over max of the twin target Qs
     samples: int = 10  # bcq: actions drawn from the VAE per state (targets and acting)
-    checkpoint_every: int = 1_000
+    checkpoint_every: int = 500
 
 
 @dataclass
@@ -199,7 +199,7 @@ class Config:
     resume: bool = False  # continue the last checkpoint of a run with the same configuration
 
 
-VARIANTS = ("ee-s", "robot-s", "ee-v", "robot-v", "sac-robot")  # the paper's Table I rows we can run
+VARIANTS = ("ee-s", "robot-s", "ee-v", "robot-v", "sac-robot", "bc-robot", "bcq-robot")  # the paper's Table I rows
 CHOICES = {
     "cabinets.source": ("procedural", "partnet"),
     "cabinets.split": ("train", "test", "all"),

@@ -21,3 +21,7 @@ collect:
 vision:
   members: 5
   epochs: 100
+il:
+  steps: 50000
+  batch_size: 128
+  checkpoint_every: 5000

@@ -12,12 +12,19 @@ rl:
   eval_every: 10000
   eval_episodes: 10
   checkpoint_every: 5000
+  demo_episodes: 100      # beyond the paper: oracle demonstrations in half of every batch (BENCHMARKS.md, run C)
+  critic_layer_norm: true
 eval:
   episodes: 10
   seeds: [0]
+  workers: 2
 collect:
   episodes: 20
   episodes_per_shard: 5
 vision:
   members: 3
   epochs: 30
+il:
+  steps: 2000
+  batch_size: 32
+  checkpoint_every: 500

@@ -29,5 +29,13 @@ vision:
   epochs: 2
   batch_size: 4
   width: [16, 32]
+il:
+  steps: 6
+  batch_size: 4
+  hidden: [16, 16]
+  width: [16, 32]
+  feature_dim: 16
+  samples: 2
+  checkpoint_every: 3
 pipeline:
   test_episodes: 1

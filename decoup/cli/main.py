@@ -132,6 +132,7 @@ EVAL_FLAGS: list[Flag] = [
     ("--workers", "eval.workers", "processes (seeded episodes: same records for any count)"),
     ("--record", "eval.record", "record the first N episodes as rerun .rrd + MCAP"),
     ("--policy", "eval.policy", "policy artifact: run id, path, latest; or oracle"),
+    ("--il-policy", "eval.il_policy", "il-policy artifact (BC-robot / BCQ-robot): run id, path, latest"),
     ("--controller", "eval.controller", "qp (the paper) | qp_uniform | ik"),
     ("--episodes", "eval.episodes", "episodes per seed"),
 ]
@@ -141,6 +142,7 @@ COLLECT_FLAGS: list[Flag] = [
     ("--skill", "collect.skill", "oracle | a policy artifact (run id, path, latest)"),
     ("--episodes", "collect.episodes", "episodes to record"),
     ("--workers", "collect.workers", "processes, one shard at a time each"),
+    ("--demos", "collect.demos", "true: also record the robot's actions, rewards and dones (for train-il)"),
     ("--resume", "resume", "true: keep the complete shards of a killed run"),
 ]
 
@@ -150,6 +152,15 @@ VISION_FLAGS: list[Flag] = [
     ("--test-dataset", "vision.test_dataset", "held-out dataset artifact for the metrics"),
     ("--members", "vision.members", "PointNets per ensemble"),
     ("--epochs", "vision.epochs", "training epochs per member (early stopping on validation loss)"),
+]
+
+
+IL_FLAGS: list[Flag] = [
+    ("--algo", "il.algo", "bc (behaviour cloning) | bcq (batch-constrained Q-learning)"),
+    ("--dataset", "il.dataset", "demonstration dataset artifact (collect.demos=true): run id, path, latest"),
+    ("--steps", "il.steps", "gradient steps"),
+    ("--device", "device", "auto | cpu | cuda"),
+    ("--resume", "resume", "true: continue the last checkpoint of this configuration"),
 ]
 
 
@@ -211,6 +222,14 @@ def build_parser() -> argparse.ArgumentParser:
                  "poses, travel) and dynamic state (link and handle poses, opening). Validation split by episode, "
                  "early stopping; handle position / opening / orientation errors per member and for the ensemble "
                  "mean, and the ensemble spread; a 'vision' artifact.", COMMON_FLAGS + VISION_FLAGS, stage("train_vision"))
+    _add_command(sub, "train-il", "train BC-robot or BCQ-robot on demonstrations (point cloud -> robot action)",
+                 "The paper's baselines that control the whole robot from point clouds: a PointNet over the 1200-point "
+                 "cloud plus the robot's joint positions and velocities, trained on a demonstration dataset "
+                 "(decoup collect --demos true) to output the 13-D robot action, by behaviour cloning (MSE) or "
+                 "batch-constrained Q-learning (VAE, perturbation network, twin Q). Checkpoints every "
+                 "il.checkpoint_every steps (resume=true continues); an 'il-policy' artifact with weights, "
+                 "metrics.csv and loss_curve.png; evaluate it with decoup eval eval.il_policy=latest.",
+                 COMMON_FLAGS + IL_FLAGS, stage("train_il"))
     _add_command(sub, "report", "gather results and policies into a Markdown report with the paper's tables and figures",
                  "Collect the newest 'results' artifact of each configuration and the newest policy of each agent "
                  "into report.md: Table I (beside the paper's numbers), learning curves (Fig. 4), training-set size "

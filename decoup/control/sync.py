@@ -198,6 +198,7 @@ class RobotTracker:
         res = self.ctrl.solve(J, np.r_[v, w], z)
         action = torch.cat([torch.as_tensor(res.qdot / np.maximum(self.limit, 1e-9), dtype=torch.float32).clamp(-1, 1),
                             action_f[0, -2:].float()])[None]
+        self.last_action = action  # the robot's 13-D normalized action: what demonstrations record
         out = self.robot_env.step(action)
         # Metrics of this step.
         p_r, R_r = (x[0].numpy().astype(float) for x in re.hand_pose())

@@ -104,11 +104,11 @@ def make_replay_buffer(cfg, scratch_dir=None) -> TensorDictReplayBuffer:
         storage = LazyMemmapStorage(cfg.rl.buffer_size, scratch_dir=scratch_dir)
     else:
         storage = LazyTensorStorage(cfg.rl.buffer_size)
-    return TensorDictReplayBuffer(storage=storage, batch_size=cfg.rl.batch_size)
+    return TensorDictReplayBuffer(storage=storage)  # sampled with explicit sizes (demos.mixed_batch)
 
 
-def make_demo_buffer(transitions: int, batch_size: int) -> TensorDictReplayBuffer:
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(max(1, transitions)), batch_size=batch_size)
+def make_demo_buffer(transitions: int) -> TensorDictReplayBuffer:
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(max(1, transitions)))
 
 
 def make_collector(cfg, env, policy, total_frames: int, random_frames: int) -> Collector:

@@ -6,6 +6,11 @@ Episodes are grouped into MCAP shards (decoup/viz/mcap_io.py) under <outputs_dir
 is written to a `.tmp` file and renamed when complete; `resume=true` keeps the complete shards of a killed run
 and redoes the partial one. The finished set is published as a `dataset` artifact (shards, frame counts,
 sha256 in the manifest).
+
+`collect.demos=true` records demonstrations for BC-robot / BCQ-robot (`decoup train-il`): each frame is then the
+observation *before* a step (cloud, object state, hand poses) with an `/action` message holding the 13-D action
+the robot was sent, the reward and terminated/truncated that followed, and the robot's state vector
+(ROBOT_LAYOUT); episodes carry their success in the metadata, and the manifest says `demos: true`.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from decoup import config, threads
 from decoup.artifacts import ArtifactStore
 from decoup.errors import UserError
 from decoup.progress import progress
-from decoup.sim.state import DYNAMIC, LAYOUT, OBJECT_FIELDS, STATIC
+from decoup.sim.state import DYNAMIC, LAYOUT, OBJECT_FIELDS, ROBOT_LAYOUT, STATIC
 
 KIND = "dataset"
 SCHEMA_VERSION = 1
@@ -97,7 +102,8 @@ class ShardMaker:
 
         cfg, dt_ns = self.cfg, int(1e9 / self.re.unwrapped.control_freq)
         info = dict(file=path.name, episodes=len(episodes), frames=0)
-        with ShardWriter(path, LAYOUT, STATE_FIELDS) as w:
+        demos = cfg.collect.demos
+        with ShardWriter(path, LAYOUT, STATE_FIELDS, robot_layout=ROBOT_LAYOUT if demos else None) as w:
             for e in episodes:
                 seed = cfg.seed * 1_000_003 + e
                 ci = e % len(self.specs)
@@ -105,8 +111,16 @@ class ShardMaker:
                 obs, _ = self.tracker.reset(seed, dict(reconfigure=True, cabinet_index=ci))
                 frames, success = 0, False
                 for t in range(cfg.collect.max_steps):
-                    obs, _, term, trunc, step_info = self.tracker.step()
-                    self._frame(w, e, t, (e * 1000 + t) * dt_ns, obs)
+                    seen = self._seen(obs) if demos else None  # (o_t, a_t, r_t): the frame before the step
+                    obs, r, term, trunc, step_info = self.tracker.step()
+                    t_ns = (e * 1000 + t) * dt_ns
+                    if demos:
+                        ended = bool(term[0]) or bool(trunc[0]) or t == cfg.collect.max_steps - 1
+                        w.write_frame(t_ns, e, t, *seen[:-1], action=dict(
+                            action=self.tracker.last_action[0].numpy(), reward=float(r[0]), terminated=bool(term[0]),
+                            truncated=ended and not bool(term[0]), robot_state=seen[-1]))
+                    else:
+                        w.write_frame(t_ns, e, t, *self._seen(obs)[:-1])
                     frames += 1
                     success |= bool(step_info["success"][0])
                     if on_frame:
@@ -120,18 +134,19 @@ class ShardMaker:
                 info["frames"] += frames
         return info
 
-    def _frame(self, w, episode, step, t_ns, obs) -> None:
-        from decoup.sim.state import ROBOT_LAYOUT
-
+    def _seen(self, obs) -> tuple:
+        """A frame's arguments of ShardWriter.write_frame (copies: they may be kept across a step), then the
+        robot's state vector."""
         pc = obs["pointcloud"]
-        state = ROBOT_LAYOUT.unpack(obs["extra"]["state"][0])
-        p_r, R_r = self.re.unwrapped.hand_pose()
-        p_f, R_f = self.fe.unwrapped.hand_pose()
+        vec = obs["extra"]["state"][0]
+        state = ROBOT_LAYOUT.unpack(vec)
+        p_r, _ = self.re.unwrapped.hand_pose()
+        p_f, _ = self.fe.unwrapped.hand_pose()
         q_r = self.re.unwrapped.agent.hand.pose.q[0]
         q_f = self.fe.unwrapped.agent.hand.pose.q[0]
-        w.write_frame(t_ns, episode, step, pc["xyz"][0].numpy(), pc["rgb"][0].numpy(), pc["mask"][0].numpy(),
-                      {k: state[k].numpy() for k in STATE_FIELDS}, (p_r[0].numpy(), q_r.numpy()),
-                      (p_f[0].numpy(), q_f.numpy()))
+        c = lambda x: x.numpy().copy()  # noqa: E731
+        return (c(pc["xyz"][0]), c(pc["rgb"][0]), c(pc["mask"][0]), {k: c(state[k]) for k in STATE_FIELDS},
+                (c(p_r[0]), c(q_r)), (c(p_f[0]), c(q_f)), c(vec))
 
     def close(self):
         self.fe.close()
@@ -210,10 +225,13 @@ def _publish(cfg, store, paths, plan, wall, work) -> int:
             shutil.move(str(path), w.dir / path.name)
         (w.dir / "info.json").write_text(json.dumps(dict(
             shards=shards, frames=frames, episodes=cfg.collect.episodes, split=cfg.cabinets.split,
-            state_fields=list(STATE_FIELDS), static=list(STATIC), dynamic=list(DYNAMIC), points=1200), indent=1))
+            state_fields=list(STATE_FIELDS), static=list(STATIC), dynamic=list(DYNAMIC), points=1200,
+            demos=cfg.collect.demos), indent=1))
         w.metrics.update(frames=frames, episodes=cfg.collect.episodes, success_rate=successes / cfg.collect.episodes,
                          wall_s=round(wall, 1), frames_per_s_wall=round(frames / max(wall, 1e-6), 2))
-        w.extra.update(state_layout=LAYOUT.version, split=cfg.cabinets.split, frames=frames)
+        w.extra.update(state_layout=LAYOUT.version, split=cfg.cabinets.split, frames=frames, demos=cfg.collect.demos)
+        if cfg.collect.demos:
+            w.extra.update(robot_state_layout=ROBOT_LAYOUT.version)
     shutil.rmtree(work, ignore_errors=True)
     Console().print(f"dataset: {store.root / KIND / w.run_id}  ({frames} frames, {cfg.collect.episodes} episodes, "
                     f"{len(shards)} shards, skill success {successes / cfg.collect.episodes:.2f})")

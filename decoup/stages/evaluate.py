@@ -3,7 +3,9 @@
 Variants (the paper's Table I): `ee-s` (`eval.agent=ee`: the floating gripper itself), `robot-s`
 (`eval.agent=robot`: the mobile Panda tracking it through the whole-body controller), `ee-v` / `robot-v`
 (`eval.state=vision`: the object part of the state comes from the PointNet ensembles, seeing through the robot's
-body cameras), and `sac-robot` (a policy trained on the robot itself). The skill is a policy artifact or the oracle.
+body cameras), `sac-robot` (a policy trained on the robot itself), and `bc-robot` / `bcq-robot` (`eval.il_policy`:
+an il-policy artifact of `decoup train-il` drives the robot from its point cloud and proprioception). The skill is
+a policy artifact or the oracle.
 
 Episode i of seed s uses reset seed s * 100000 + i and cabinet i mod n of the split (target drawer drawn from
 the seed), so `eval.workers` processes give the same records as one. Artifact `results`: episodes.jsonl (one
@@ -73,6 +75,14 @@ def _load_policy(cfg, store):
     any environment is built, so a missing or incompatible artifact fails at once."""
     from decoup.rl import policy as policy_mod
 
+    if cfg.eval.il_policy:  # BC-robot / BCQ-robot: the robot acts itself, from point clouds
+        from decoup.il import policy as il_policy
+
+        if cfg.eval.agent != "robot" or cfg.eval.state != "truth":
+            raise UserError("eval.il_policy drives the robot from its own point cloud",
+                            "evaluate it with eval.agent=robot eval.state=truth")
+        pol = il_policy.load(store, cfg.eval.il_policy)
+        return pol, pol.id, "mobile_panda"
     if cfg.eval.policy == "oracle":
         return None, "oracle", "floating_gripper"
     art = store.resolve(policy_mod.KIND, cfg.eval.policy, schema_version=policy_mod.SCHEMA_VERSION)
@@ -84,7 +94,9 @@ def _load_policy(cfg, store):
     return pol, art.id, agent
 
 
-def variant_name(cfg, policy_agent: str) -> str:
+def variant_name(cfg, policy_agent: str, il_algo: str | None = None) -> str:
+    if il_algo:
+        return f"{il_algo}-robot"
     if policy_agent == "mobile_panda":
         return "sac-robot"
     return f"{cfg.eval.agent}-{'v' if cfg.eval.state == 'vision' else 's'}"
@@ -94,7 +106,7 @@ def check(cfg, store) -> tuple[str, str]:
     """Fail fast, before any simulation: (variant, skill reference)."""
     if cfg.eval.agent == "ee" and cfg.robot.locked_joints:
         raise UserError("robot.locked_joints needs eval.agent=robot", "drop robot.locked_joints or use --agent robot")
-    _, ref, agent = _load_policy(cfg, store)
+    pol, ref, agent = _load_policy(cfg, store)
     if cfg.eval.state == "vision":
         from decoup.stages import train_vision
 
@@ -105,7 +117,7 @@ def check(cfg, store) -> tuple[str, str]:
             raise UserError("the oracle reads the simulator, not the state: state=vision needs a policy",
                             "pass --policy latest (a train-rl artifact)")
         train_vision.load(store, cfg.eval.vision)
-    return variant_name(cfg, agent), ref
+    return variant_name(cfg, agent, getattr(pol, "algo", None)), ref
 
 
 class Evaluator:
@@ -122,7 +134,7 @@ class Evaluator:
         self.specs = catalog.select(cfg.cabinets)
         pol, _, agent = _load_policy(cfg, store)
         vision = cfg.eval.state == "vision"
-        obs_mode = "pointcloud" if (pointcloud or vision) else "state"
+        obs_mode = "pointcloud" if (pointcloud or vision or cfg.eval.il_policy) else "state"
         self.tracker = None
         if agent == "mobile_panda":  # SAC-robot: the policy drives the robot's joints itself
             self.env = make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, cabinets=self.specs)
@@ -132,7 +144,13 @@ class Evaluator:
             self.env = make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, cabinets=self.specs)
         else:
             self.float_env = self.env = make_env(cfg, obs_mode=obs_mode, cabinets=self.specs)
-        driver = OracleDriver(Oracle(self.float_env)) if pol is None else PolicyDriver(pol)
+        if cfg.eval.il_policy:
+            from decoup.il.policy import ILDriver
+
+            driver = ILDriver(pol)
+        else:
+            driver = OracleDriver(Oracle(self.float_env)) if pol is None else PolicyDriver(pol)
+        self.variant = variant_name(cfg, agent, getattr(pol, "algo", None))
         self.estimator = None
         if vision:
             from decoup.stages import train_vision
@@ -203,7 +221,7 @@ class Evaluator:
     def _recording(self, stem: Path, s: int, i: int, seed: int, ci: int):
         from decoup.viz.recording import EpisodeRecording
 
-        meta = dict(variant=variant_name(self.cfg, "mobile_panda" if self.float_env is None else "floating_gripper"),
+        meta = dict(variant=self.variant,
                     seed=s, episode=i, reset_seed=seed, cabinet=self.specs[ci].id, split=self.cfg.cabinets.split,
                     controller=self.cfg.eval.controller if self.tracker else None)
         return EpisodeRecording(stem, meta, joint_names=list(BASE_JOINTS + ARM_JOINTS) if self.robot else None)
@@ -291,7 +309,8 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir) -> int:
     import shutil
 
     summary = aggregate(episodes, list(cfg.eval.seeds))
-    parents = {} if policy_ref == "oracle" else {"policy": store.resolve("policy", policy_ref, verify=False).id}
+    kind = "il-policy" if cfg.eval.il_policy else "policy"
+    parents = {} if policy_ref == "oracle" else {kind: store.resolve(kind, policy_ref, verify=False).id}
     if cfg.eval.state == "vision":
         parents["vision"] = store.resolve("vision", cfg.eval.vision, verify=False).id
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:

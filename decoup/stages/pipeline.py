@@ -1,7 +1,9 @@
 """`decoup pipeline`: the whole experiment on one configuration, each step skipped when it is up to date.
 
     train-rl (floating gripper) [+ train-rl (SAC-robot)] -> collect (train split) [+ collect (test split)]
-        -> train-vision -> eval (each variant x split) -> report
+        -> train-vision [-> collect demonstrations -> train-il bc|bcq] -> eval (each variant x split) -> report
+
+The IL baselines (bc-robot, bcq-robot) run only when pipeline.variants names them.
 
 A step's key hashes the configuration sections it reads and the ids of the artifacts it consumes; the ledger
 <outputs_dir>/pipeline/steps/<key>.json names the artifact a finished step produced. A step whose ledger entry
@@ -29,7 +31,9 @@ VARIANT_OVERRIDES = {
     "ee-s": dict(agent="ee", state="truth"), "robot-s": dict(agent="robot", state="truth"),
     "ee-v": dict(agent="ee", state="vision"), "robot-v": dict(agent="robot", state="vision"),
     "sac-robot": dict(agent="robot", state="truth"),
+    "bc-robot": dict(agent="robot", state="truth"), "bcq-robot": dict(agent="robot", state="truth"),
 }
+IL_VARIANTS = ("bc-robot", "bcq-robot")
 
 
 @dataclass
@@ -125,12 +129,25 @@ def run(cfg) -> int:
         vision = p.run(Step("train-vision", "train_vision", "vision", ("seed", "vision"),
                             {"vision.dataset": dataset, "vision.test_dataset": test_ds},
                             dict(dataset=dataset, test_dataset=test_ds)))
+    il = {}  # BC-robot / BCQ-robot: demonstrations of the decoupled system, then offline training
+    il_algos = [v.split("-")[0] for v in variants if v in IL_VARIANTS]
+    if il_algos:
+        skill = policy if cfg.collect.skill != "oracle" else "oracle"
+        parents = {} if skill == "oracle" else {"policy": policy}
+        demos = p.run(Step("collect (demonstrations)", "collect", "dataset", COLLECT,
+                           train | {"collect.skill": skill, "collect.demos": True}, parents))
+        for algo in il_algos:
+            il[algo] = p.run(Step(f"train-il {algo}", "train_il", "il-policy", ("seed", "il"),
+                                  {"il.algo": algo, "il.dataset": demos}, dict(dataset=demos)))
     for variant in variants:
         for split in splits:
-            skill = sac_robot if variant == "sac-robot" else policy
-            over = {f"eval.{k}": v for k, v in VARIANT_OVERRIDES[variant].items()}
-            over |= {"eval.policy": skill, "cabinets.split": split}
-            parents = dict(policy=skill)
+            over = {f"eval.{k}": v for k, v in VARIANT_OVERRIDES[variant].items()} | {"cabinets.split": split}
+            if variant in IL_VARIANTS:
+                art = il[variant.split("-")[0]]
+                over["eval.il_policy"], parents = art, {"il-policy": art}
+            else:
+                skill = sac_robot if variant == "sac-robot" else policy
+                over["eval.policy"], parents = skill, dict(policy=skill)
             if variant.endswith("-v"):
                 over["eval.vision"] = vision
                 parents["vision"] = vision

@@ -126,7 +126,7 @@ class Trainer:
         if (path / "buffer").exists():
             self.buffer.loads(path / "buffer")
         if (path / "demos").exists():
-            self.demos = sac.make_demo_buffer(self.counters.get("demo_steps", 1), self.cfg.rl.batch_size)
+            self.demos = sac.make_demo_buffer(self.counters.get("demo_steps", 1))
             self.demos.loads(path / "demos")
         return path
 
@@ -137,7 +137,7 @@ class Trainer:
             task = bar.add_task("oracle demos", total=n, status="")
             data = demos.record(self.eval_env, n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
                                 on_episode=lambda: bar.advance(task))
-        self.demos = sac.make_demo_buffer(data.numel(), cfg.rl.batch_size)
+        self.demos = sac.make_demo_buffer(data.numel())
         self.demos.extend(data)
         self.counters["env_steps"] += data.numel()
         self.counters["demo_steps"] = data.numel()

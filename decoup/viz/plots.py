@@ -75,3 +75,20 @@ def loss_curves(rows: list[dict], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def training_losses(rows: list[dict], path: Path, title: str = "") -> None:
+    """Each loss of a gradient-step log (rows of step + loss_* / loss columns) in its own panel against steps."""
+    keys = [k for k in (rows[0] if rows else {}) if k.startswith("loss")]
+    fig, axes = plt.subplots(1, max(1, len(keys)), figsize=(3.6 * max(1, len(keys)), 3.4), squeeze=False)
+    for ax, key in zip(axes[0], keys):
+        y = [r[key] for r in rows]
+        ax.plot([r["step"] for r in rows], y, "-")
+        if min(y) > 0:
+            ax.set_yscale("log")
+        ax.set_title(key)
+        ax.set_xlabel("gradient steps")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,64 @@
+"""The il-policy artifact (BC-robot, BCQ-robot): build its network, load it by id, path or `latest` with its state
+layout and point count checked, and act on the mobile Panda's own observation in `decoup eval`."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from decoup.artifacts import ArtifactStore
+from decoup.il.bcq import BCQ
+from decoup.il.models import BCPolicy, proprio
+from decoup.sim.pointcloud import N_POINTS
+from decoup.sim.state import ROBOT_LAYOUT
+from decoup.vision.estimator import cloud_tensor
+
+KIND = "il-policy"
+SCHEMA_VERSION = 1
+FILE = "il_policy.pt"
+BCQ_KEYS = ("gamma", "tau", "phi", "lmbda", "samples")
+
+
+def spec(il_cfg) -> dict:
+    """What rebuilds the network: the algorithm and its sizes (plain values, saved in the artifact)."""
+    return dict(algo=il_cfg.algo, width=list(il_cfg.width), feature_dim=il_cfg.feature_dim, hidden=list(il_cfg.hidden),
+                **({k: il_cfg[k] for k in BCQ_KEYS} if il_cfg.algo == "bcq" else {}))
+
+
+def build(s: dict) -> nn.Module:
+    if s["algo"] == "bc":
+        return BCPolicy(s["width"], s["feature_dim"], s["hidden"])
+    return BCQ(s["width"], s["feature_dim"], s["hidden"], **{k: s[k] for k in BCQ_KEYS})
+
+
+class ILPolicy:
+    def __init__(self, art_id: str, payload: dict, device: str = "cpu"):
+        self.id, self.algo = art_id, payload["spec"]["algo"]
+        self.model = build(payload["spec"]).to(device)
+        self.model.load_state_dict(payload["state_dict"])
+        self.model.eval()
+        self.device = device
+
+    def act(self, pointcloud: dict, robot_state: torch.Tensor) -> torch.Tensor:
+        """The 13-D normalized robot action [b, 13] from a sampled cloud and robot state vectors [b, 75]."""
+        return self.model.act(cloud_tensor(pointcloud).to(self.device),
+                              proprio(robot_state.float()).to(self.device)).cpu()
+
+
+def load(store: ArtifactStore, ref: str = "latest", device: str = "cpu") -> ILPolicy:
+    art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
+                        expect={"state_layout": ROBOT_LAYOUT.version, "points": N_POINTS})
+    return ILPolicy(art.id, torch.load(art.file(FILE), weights_only=False), device)
+
+
+class ILDriver:
+    """An il-policy driving the robot directly in `decoup eval` (the robot env observes point clouds)."""
+
+    def __init__(self, policy: ILPolicy):
+        self.policy = policy
+
+    def act(self, env, obs) -> torch.Tensor:
+        return self.policy.act(obs["pointcloud"], obs["extra"]["state"])
+
+    def reset(self) -> None:
+        pass

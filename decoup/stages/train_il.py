@@ -1,0 +1,221 @@
+"""`decoup train-il`: the paper's BC-robot and BCQ-robot baselines, which control the whole mobile Panda from its
+point cloud (and its joint positions and velocities), trained offline on demonstrations of the decoupled system
+(`decoup collect --demos true`: the robot tracking the skill-driven floating gripper through the QP).
+
+`il.algo=bc` regresses the demonstrated 13-D action (MSE); `il.algo=bcq` runs batch-constrained Q-learning on the
+transitions (decoup/il/bcq.py). Batches are drawn uniformly with replacement from the global torch generator, so
+a run resumed from a checkpoint (`resume=true`: weights, optimizers, step, log, RNG state) takes exactly the steps
+an uninterrupted one would. The shards are decoded once into a cached tensor file (<outputs_dir>/cache/).
+
+Work in progress lives in <outputs_dir>/train-il/.work/<config-key>/checkpoints/; the finished run is an
+`il-policy` artifact: il_policy.pt (weights and what rebuilds the network), metrics.csv (mean losses per
+logging interval), loss_curve.png, the robot state layout and point count its input has. Success is measured by
+`decoup eval eval.il_policy=<run id>` (bc-robot / bcq-robot), not here: training never touches a simulator.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+
+from decoup import config
+from decoup.artifacts import ArtifactStore
+from decoup.checkpoint import Checkpointer
+from decoup.errors import UserError
+from decoup.il import policy as il_policy
+from decoup.il.models import proprio
+from decoup.progress import progress
+from decoup.sim.pointcloud import N_POINTS
+from decoup.sim.state import ROBOT_LAYOUT
+
+TRAINING_KEYS = ("seed", "device", "il")  # with the dataset's id: what changes a training run
+
+
+def load_demos(store: ArtifactStore, ref: str) -> dict:
+    """A demonstration dataset as tensors (cached): pts [N, 1200, 9], prop [N, 26], action [N, 13], reward [N],
+    terminated [N], next [N] (index of the next frame of the episode; itself when terminated; -1 when the episode
+    was cut there), episode [N]."""
+    from decoup.stages.collect import KIND as DATASET
+    from decoup.stages.collect import SCHEMA_VERSION as DATASET_SCHEMA
+    from decoup.viz.mcap_io import read_frames
+
+    art = store.resolve(DATASET, ref, schema_version=DATASET_SCHEMA)
+    if not art.manifest.get("demos"):
+        raise UserError(f"dataset {art.id} holds no actions (it was collected without collect.demos=true)",
+                        "record demonstrations with 'decoup collect --demos true' and pass that one as il.dataset")
+    if art.manifest.get("robot_state_layout") != ROBOT_LAYOUT.version:
+        raise UserError(f"incompatible dataset {art.id}: robot_state_layout is "
+                        f"{art.manifest.get('robot_state_layout')!r}, expected {ROBOT_LAYOUT.version!r}",
+                        "rerun 'decoup collect --demos true' with this version of decoup")
+    key = hashlib.sha256(json.dumps(art.manifest["files"], sort_keys=True).encode()).hexdigest()[:16]
+    cache = store.root / "cache" / f"il-{key}.pt"
+    if cache.exists():
+        return torch.load(cache, weights_only=False) | {"dataset": art.id}
+    info = json.loads(art.file("info.json").read_text())
+    pts, state, action, reward, term, episode, step = [], [], [], [], [], [], []
+    for shard in info["shards"]:
+        for fr in read_frames(art.file(shard["file"])):
+            a = fr["action"]
+            pts.append(np.concatenate([fr["xyz"], fr["rgb"], fr["mask"].astype(np.float32)], 1))
+            state.append(a["robot_state"])
+            action.append(a["action"])
+            reward.append(a["reward"])
+            term.append(a["terminated"])
+            episode.append(fr["episode"])
+            step.append(fr["step"])
+    ep, st = np.asarray(episode), np.asarray(step)
+    n = len(ep)
+    follows = np.r_[(ep[1:] == ep[:-1]) & (st[1:] == st[:-1] + 1), False]
+    nxt = np.where(term, np.arange(n), np.where(follows, np.arange(n) + 1, -1))
+    data = dict(pts=torch.as_tensor(np.stack(pts), dtype=torch.float32),
+                prop=proprio(torch.as_tensor(np.stack(state))), action=torch.as_tensor(np.stack(action)),
+                reward=torch.as_tensor(reward, dtype=torch.float32), terminated=torch.as_tensor(term, dtype=torch.float32),
+                next=torch.as_tensor(nxt), episode=torch.as_tensor(ep))
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    tmp = cache.with_suffix(".tmp")
+    torch.save(data, tmp)
+    tmp.replace(cache)
+    return data | {"dataset": art.id}
+
+
+def run_key(cfg, dataset_id: str) -> str:
+    """Runs of the same training configuration on the same dataset share checkpoints, whatever their step budget."""
+    full = config.to_dict(cfg)
+    d = {k: full[k] for k in TRAINING_KEYS}
+    d["il"].pop("steps")
+    d["il"]["dataset"] = dataset_id
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def work_dir(cfg, dataset_id: str) -> Path:
+    return config.outputs_dir(cfg) / "train-il" / ".work" / run_key(cfg, dataset_id)
+
+
+class Trainer:
+    """One BC or BCQ run: network, optimizers, step count, loss log; saves and restores itself."""
+
+    def __init__(self, cfg, data: dict, work: Path):
+        self.cfg, self.data = cfg, data
+        self.device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if cfg.device == "auto"
+                                   else cfg.device)
+        self.model = il_policy.build(il_policy.spec(cfg.il)).to(self.device)
+        enc = self.model.encoder
+        enc.mean.copy_(data["prop"].mean(0))
+        enc.std.copy_(data["prop"].std(0).nan_to_num(1.0).clamp(min=1e-3))
+        self.optims = self.model.optimizers(cfg.il.lr)
+        self.ckpt = Checkpointer(work / "checkpoints")
+        # BCQ learns from transitions: frames whose successor is known (or that end the episode by success).
+        valid = data["next"] >= 0 if cfg.il.algo == "bcq" else torch.ones(len(data["next"]), dtype=torch.bool)
+        self.index = valid.nonzero()[:, 0]
+        if not len(self.index):
+            raise UserError(f"dataset {data['dataset']} has no transitions to learn from",
+                            "collect more or longer episodes (collect.episodes, collect.max_steps)")
+        self.step, self.rows = 0, []
+        self.acc: dict[str, float] = {}  # loss sums since the last log row, and their count under "n"
+        self.log_every = max(1, cfg.il.checkpoint_every // 10)
+
+    def save(self) -> None:
+        self.ckpt.save(self.step, dict(model=self.model.state_dict(),
+                                       optim={k: o.state_dict() for k, o in self.optims.items()},
+                                       step=self.step, rows=list(self.rows), acc=dict(self.acc),
+                                       rng=torch.get_rng_state(),
+                                       cuda_rng=torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None))
+
+    def restore(self) -> Path:
+        state, path = self.ckpt.load()
+        self.model.load_state_dict(state["model"])
+        for k, o in self.optims.items():
+            o.load_state_dict(state["optim"][k])
+        self.step, self.rows, self.acc = state["step"], state["rows"], state["acc"]
+        torch.set_rng_state(state["rng"])
+        if state["cuda_rng"] is not None:
+            torch.cuda.set_rng_state_all(state["cuda_rng"])
+        return path
+
+    def batch(self) -> dict:
+        d = self.data
+        i = self.index[torch.randint(len(self.index), (self.cfg.il.batch_size,))]
+        b = dict(pts=d["pts"][i], prop=d["prop"][i], action=d["action"][i])
+        if self.cfg.il.algo == "bcq":
+            j = d["next"][i]
+            b |= dict(next_pts=d["pts"][j], next_prop=d["prop"][j], reward=d["reward"][i],
+                      terminated=d["terminated"][i])
+        return {k: v.to(self.device) for k, v in b.items()}
+
+    def log(self) -> None:
+        n = self.acc.pop("n")
+        self.rows.append(dict(step=self.step, **{k: v / n for k, v in self.acc.items()}))
+        self.acc = {}
+
+    def train(self) -> None:
+        il = self.cfg.il
+        self.model.train()
+        with progress("steps") as bar:
+            task = bar.add_task(f"train-il {il.algo}", total=il.steps, completed=self.step, status="")
+            while self.step < il.steps:
+                losses = self.model.update(self.batch(), self.optims)
+                self.step += 1
+                for k, v in losses.items():
+                    self.acc[k] = self.acc.get(k, 0.0) + v
+                self.acc["n"] = self.acc.get("n", 0) + 1
+                finished = self.step >= il.steps
+                if self.step % self.log_every == 0 or finished:
+                    self.log()
+                if self.step % il.checkpoint_every == 0 or finished:
+                    self.save()
+                bar.update(task, completed=self.step,
+                           status=" ".join(f"{k} {v:.4f}" for k, v in (self.rows[-1] if self.rows else {}).items()
+                                           if k != "step"))
+        self.model.eval()
+
+    def publish(self, store: ArtifactStore, wall_s: float) -> str:
+        cfg = self.cfg
+        spec = il_policy.spec(cfg.il)
+        with store.write(il_policy.KIND, schema_version=il_policy.SCHEMA_VERSION, config=config.to_dict(cfg),
+                         parents={"dataset": self.data["dataset"]}) as w:
+            torch.save(dict(spec=spec, state_dict={k: v.cpu() for k, v in self.model.state_dict().items()}),
+                       w.dir / il_policy.FILE)
+            with open(w.dir / "metrics.csv", "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=list(self.rows[0]) if self.rows else ["step"])
+                writer.writeheader()
+                writer.writerows(self.rows)
+            from decoup.viz.plots import training_losses
+
+            training_losses(self.rows, w.dir / "loss_curve.png",
+                            title=f"{cfg.il.algo.upper()}-robot, {len(self.data['action'])} demonstration frames")
+            w.metrics.update(steps=self.step, frames=len(self.data["action"]),
+                             episodes=int(torch.unique(self.data["episode"]).numel()), wall_s=round(wall_s, 1),
+                             **{k: v for k, v in (self.rows[-1] if self.rows else {}).items() if k != "step"})
+            w.extra.update(algo=cfg.il.algo, state_layout=ROBOT_LAYOUT.version, points=N_POINTS,
+                           proprio=["robot_qpos", "robot_qvel"], reward_mode=cfg.sim.reward_mode,
+                           run_key=run_key(cfg, self.data["dataset"]))
+        return w.run_id
+
+
+def run(cfg) -> int:
+    console = Console(stderr=True)
+    torch.manual_seed(cfg.seed)
+    store = ArtifactStore(config.outputs_dir(cfg))
+    data = load_demos(store, cfg.il.dataset)
+    work = work_dir(cfg, data["dataset"])
+    trainer = Trainer(cfg, data, work)
+    if cfg.resume and trainer.ckpt.latest() is not None:
+        path = trainer.restore()
+        console.print(f"resumed from {path.name}: {trainer.step} steps")
+    elif trainer.ckpt.latest() is not None:
+        console.print(f"starting over (an earlier run of this configuration is in {work}; resume=true continues it)")
+        trainer.ckpt.clear()
+    t0 = time.time()
+    trainer.train()
+    run_id = trainer.publish(store, time.time() - t0)
+    final = ", ".join(f"{k} {v:.4f}" for k, v in (trainer.rows[-1] if trainer.rows else {}).items() if k != "step")
+    Console().print(f"il-policy: {store.root / il_policy.KIND / run_id}  ({cfg.il.algo}, {trainer.step} steps, "
+                    f"{len(data['action'])} frames; {final})")
+    return 0
