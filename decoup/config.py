@@ -90,7 +90,8 @@ class RLConfig:
     alpha_init: float = 0.2
     reward_shift: float = -1.0  # added to the normalized dense reward: <= 0, so success ending an episode is never worse
     # Beyond the paper: scripted-oracle episodes kept in a second buffer; each batch draws demo_ratio from it
-    # (RLPD's symmetric sampling). Their env steps count toward total_steps. 0 = the paper's pure SAC.
+    # (RLPD's symmetric sampling). Their env steps count toward total_steps. 0 = the paper's pure SAC. The
+    # oracle drives the gripper only: SAC-robot (rl.agent=mobile_panda) trains without them.
     demo_episodes: int = 0
     demo_ratio: float = 0.5
     critic_layer_norm: bool = False  # LayerNorm in the Q networks (RLPD: curbs over-estimation off the data)
@@ -319,9 +320,6 @@ def validate(cfg: DictConfig) -> None:
     if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:
         raise UserError(f"bad value for 'rl.demo_episodes' ({cfg.rl.demo_episodes}) or 'rl.demo_ratio' "
                         f"({cfg.rl.demo_ratio})", "use demo_episodes >= 0 and a demo_ratio in [0, 1)")
-    if cfg.rl.demo_episodes and cfg.rl.agent != "floating_gripper":
-        raise UserError("rl.demo_episodes needs rl.agent=floating_gripper (the oracle drives the gripper only)",
-                        "set rl.demo_episodes=0 for the SAC-robot baseline")
     from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
 
     bad = [j for j in cfg.robot.locked_joints if j not in BASE_JOINTS + ARM_JOINTS]

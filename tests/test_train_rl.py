@@ -93,7 +93,7 @@ def test_seeded_runs_repeat(tmp_path):
     (["rl.gamma=1.5"], "rl.gamma"),
     (["--device", "tpu"], "device"),
     (["rl.demo_ratio=1.5"], "rl.demo_ratio"),
-    (["rl.demo_episodes=3", "rl.agent=mobile_panda"], "rl.demo_episodes"),
+    (["rl.demo_episodes=-1"], "rl.demo_episodes"),
 ])
 def test_bad_options_fail_with_one_line(tmp_path, args, needle):
     assert_user_error(run_cli("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)

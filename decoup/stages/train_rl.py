@@ -192,7 +192,7 @@ class Trainer:
     # ---- the loop ------------------------------------------------------------------------------
     def train(self) -> None:
         cfg, c = self.cfg, self.counters
-        if cfg.rl.demo_episodes and self.demos is None:
+        if cfg.rl.demo_episodes and self.demos is None and cfg.rl.agent == "floating_gripper":
             self.record_demos()
         remaining = cfg.rl.total_steps - c["env_steps"]
         if remaining <= 0:
@@ -266,6 +266,8 @@ def run(cfg) -> int:
     store = ArtifactStore(config.outputs_dir(cfg))
     work = work_dir(cfg)
     trainer = Trainer(cfg, catalog.select(cfg.cabinets), work)
+    if cfg.rl.demo_episodes and cfg.rl.agent != "floating_gripper":
+        console.print("SAC-robot: no oracle demonstrations (rl.demo_episodes applies to the floating gripper only)")
     if cfg.resume and trainer.ckpt.latest() is not None:
         path = trainer.restore()
         console.print(f"resumed from {path.name}: {trainer.counters['env_steps']} env steps, "
