@@ -173,7 +173,9 @@ def main():
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
-    cfg = config.load(["outputs_dir=/tmp/decoup-bench", *args.overrides])
+    # Plain MLPs on both sides (the reference has no LayerNorm, relative features or demonstration batches).
+    cfg = config.load(["outputs_dir=/tmp/decoup-bench", "rl.critic_layer_norm=false", "rl.relative_features=false",
+                       "rl.demo_episodes=0", *args.overrides])
     specs = catalog.select(cfg.cabinets)
     torch.manual_seed(0)
     up = bench_updates(cfg, specs, args.updates, args.rounds)
