@@ -68,7 +68,7 @@ def main() -> None:
     for members, width in ((a.members, (64, 128, 256)), (5, (64, 128, 256))):
         for threads in (1, 2):
             p50, p99 = inference_ms(members, width, a.repeat, threads)
-            print(f"| {members} members x 2, width {list(width)} | {threads} | {p50:.2f} | {p99:.2f} |")
+            print(f"| {members} members, width {list(width)} | {threads} | {p50:.2f} | {p99:.2f} |")
     fps, kib = mcap_read_fps(a.frames)
     print(f"\nMCAP read: {fps:.0f} frames/s ({kib:.0f} KiB per frame, {a.frames} frames, JSON + base64 points)")
 
