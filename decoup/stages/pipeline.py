@@ -18,6 +18,7 @@ import hashlib
 import importlib
 import json
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from omegaconf import OmegaConf
 from rich.console import Console
@@ -25,6 +26,8 @@ from rich.console import Console
 from decoup import config
 from decoup.artifacts import ArtifactStore, write_json_atomic
 from decoup.errors import UserError
+from decoup.stages.collect import COLLECT_KEYS
+from decoup.stages.train_rl import TRAINING_KEYS
 
 # Variant -> eval overrides (the policy is filled in per step).
 VARIANT_OVERRIDES = {
@@ -70,8 +73,10 @@ class Pipeline:
         self.console = Console(stderr=True)
         self.ran, self.skipped = [], []
 
-    def done(self, step: Step) -> str | None:
-        entry = self.ledger / f"{step_key(self.cfg, step)}.json"
+    def entry(self, step: Step) -> Path:
+        return self.ledger / f"{step_key(self.cfg, step)}.json"
+
+    def done(self, entry: Path, step: Step) -> str | None:
         if not entry.is_file():
             return None
         art_id = json.loads(entry.read_text())["artifact"]
@@ -82,7 +87,8 @@ class Pipeline:
         return art_id
 
     def run(self, step: Step) -> str:
-        art_id = self.done(step)
+        entry = self.entry(step)
+        art_id = self.done(entry, step)
         if art_id is not None:
             self.console.print(f"[pipeline] {step.name}: up to date ({step.kind}/{art_id})", markup=False)
             self.skipped.append(step.name)
@@ -96,14 +102,13 @@ class Pipeline:
             raise UserError(f"pipeline step {step.name} wrote no {step.kind} artifact", "see the messages above")
         art_id = new[-1].id
         self.ledger.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(self.ledger / f"{step_key(self.cfg, step)}.json",
-                          dict(step=step.name, kind=step.kind, artifact=art_id, parents=step.parents))
+        write_json_atomic(entry, dict(step=step.name, kind=step.kind, artifact=art_id, parents=step.parents))
         self.ran.append(step.name)
         return art_id
 
 
-TRAIN = ("seed", "device", "cabinets", "robot", "sim", "rl")
-COLLECT = ("seed", "cabinets", "robot", "sim", "collect")
+TRAIN = TRAINING_KEYS  # the sections each stage reads
+COLLECT = COLLECT_KEYS
 EVAL = ("seed", "cabinets", "robot", "sim", "eval")
 
 
