@@ -1,7 +1,9 @@
 """train-rl overheads, measured as ratios within one run (the machine is shared and noisy):
 
 1. gradient updates/s of the train-rl update (TorchRL SACLoss + SoftUpdate + replay-buffer sampling) versus a
-   plain-PyTorch SAC update (CleanRL style) of identical networks and batch size, fed from a plain tensor buffer;
+   plain-PyTorch SAC update (CleanRL style, default Adam) of identical networks and batch size, fed from a plain
+   tensor buffer, and the same plain update with the fused Adam that train-rl uses (so the framework's own
+   overhead shows apart from the optimizer);
 2. collection env-steps/s of TorchRL's Collector over the DrawerEnv adapter (one env, random policy) versus bare
    `env.step` on the same ManiSkill env; plus the two-worker ParallelEnv throughput for reference.
 
@@ -37,14 +39,15 @@ def mlp(i, hidden, o):
 
 
 class PlainSAC:
-    def __init__(self, obs_dim, act_dim, hidden, lr=3e-4, gamma=0.97, tau=0.005):
+    def __init__(self, obs_dim, act_dim, hidden, lr=3e-4, gamma=0.97, tau=0.005, fused=False):
         self.actor = mlp(obs_dim, hidden, 2 * act_dim)
         self.q = nn.ModuleList([mlp(obs_dim + act_dim, hidden, 1) for _ in range(2)])
         self.q_target = copy.deepcopy(self.q)
         self.log_alpha = torch.zeros(1, requires_grad=True)
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=lr)
-        self.opt_q = torch.optim.Adam(self.q.parameters(), lr=lr)
-        self.opt_alpha = torch.optim.Adam([self.log_alpha], lr=lr)
+        # CleanRL's default Adam, or (fused=True) the fused kernel train-rl uses.
+        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=lr, fused=fused)
+        self.opt_q = torch.optim.Adam(self.q.parameters(), lr=lr, fused=fused)
+        self.opt_alpha = torch.optim.Adam([self.log_alpha], lr=lr, fused=fused)
         self.gamma, self.tau, self.target_entropy = gamma, tau, -float(act_dim)
 
     def sample(self, obs):
@@ -96,36 +99,27 @@ def fill(trainer: Trainer, n: int) -> dict:
 def bench_updates(cfg, specs, n_updates: int, rounds: int) -> dict:
     trainer = Trainer(cfg, specs, work=config.outputs_dir(cfg) / "bench-work")
     data = fill(trainer, 20_000)
-    plain = PlainSAC(trainer.obs_dim, trainer.act_dim, list(cfg.rl.hidden), cfg.rl.lr, cfg.rl.gamma, cfg.rl.tau)
+    args = (trainer.obs_dim, trainer.act_dim, list(cfg.rl.hidden), cfg.rl.lr, cfg.rl.gamma, cfg.rl.tau)
+    refs = dict(plain=PlainSAC(*args), plain_fused_adam=PlainSAC(*args, fused=True))
     bs = cfg.rl.batch_size
-    ours, ref, novmap = [], [], []
-    # The same update with SACLoss's vmap over the Q networks replaced by a loop (deactivate_vmap=True).
-    alt = Trainer.__new__(Trainer)
-    alt.__dict__.update(trainer.__dict__)
-    alt.counters = dict(trainer.counters)
-    alt.loss, alt.target = sac.make_loss(cfg, trainer.actor, sac.make_qvalue(trainer.obs_dim, trainer.act_dim,
-                                                                          cfg.rl.hidden, "cpu"), trainer.act_dim,
-                                         deactivate_vmap=True)
-    alt.optims = sac.make_optimizers(cfg, alt.loss)
-    for _ in range(rounds):
+    rates = {k: [] for k in ("train_rl", *refs)}
+    for _ in range(rounds):  # alternating, so load changes hit every side alike
         t = time.perf_counter()
         for _ in range(n_updates):
             trainer.update()
-        ours.append(n_updates / (time.perf_counter() - t))
-        t = time.perf_counter()
-        for _ in range(n_updates):
-            alt.update()
-        novmap.append(n_updates / (time.perf_counter() - t))
-        t = time.perf_counter()
-        for _ in range(n_updates):
-            idx = torch.randint(0, 20_000, (bs,))
-            plain.update(data["obs"][idx], data["act"][idx], data["rew"][idx], data["next_obs"][idx], data["term"][idx])
-        ref.append(n_updates / (time.perf_counter() - t))
+        rates["train_rl"].append(n_updates / (time.perf_counter() - t))
+        for name, ref in refs.items():
+            t = time.perf_counter()
+            for _ in range(n_updates):
+                idx = torch.randint(0, 20_000, (bs,))
+                ref.update(data["obs"][idx], data["act"][idx], data["rew"][idx], data["next_obs"][idx],
+                           data["term"][idx])
+            rates[name].append(n_updates / (time.perf_counter() - t))
     trainer.eval_env.close()
-    ours_m, ref_m, nv_m = (sorted(x)[rounds // 2] for x in (ours, ref, novmap))
-    return dict(train_rl_updates_per_s=round(ours_m, 1), plain_updates_per_s=round(ref_m, 1),
-                ratio=round(ours_m / ref_m, 3), no_vmap_updates_per_s=round(nv_m, 1),
-                no_vmap_ratio=round(nv_m / ref_m, 3))
+    med = {k: sorted(v)[rounds // 2] for k, v in rates.items()}
+    out = {f"{k}_updates_per_s": round(v, 1) for k, v in med.items()}
+    out.update({f"ratio_vs_{k}": round(med["train_rl"] / med[k], 3) for k in refs})
+    return out
 
 
 def bench_collection(cfg, specs, steps: int) -> dict:

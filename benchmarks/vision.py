@@ -1,5 +1,5 @@
-"""Vision speed on this CPU: PointNet ensemble inference per control step (one 1200-point cloud, the quick
-preset's network; the dynamic ensemble each step, the static one once per episode) and MCAP read throughput (frames/s through decoup.viz.mcap_io.read_frames).
+"""Vision speed on this CPU: PointNet ensemble inference per control step (one 1200-point cloud, the default
+network and the earlier wider one; the dynamic ensemble each step, the static one once per episode) and MCAP read throughput (frames/s through decoup.viz.mcap_io.read_frames).
 
     .venv/bin/python benchmarks/vision.py [--members 3] [--frames 400] [--repeat 200]
 
@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from decoup.config import VisionConfig
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
 from decoup.vision.estimator import StateEstimator
 from decoup.vision.pointnet import Ensemble
@@ -65,7 +66,8 @@ def main() -> None:
     a = ap.parse_args()
     print("| ensembles | torch threads | ms/step p50 | ms/step p99 |")
     print("|---|---|---|---|")
-    for members, width in ((a.members, (64, 128, 256)), (5, (64, 128, 256))):
+    default = tuple(VisionConfig().width)
+    for members, width in ((a.members, default), (a.members, (64, 128, 256)), (5, default)):
         for threads in (1, 2):
             p50, p99 = inference_ms(members, width, a.repeat, threads)
             print(f"| {members} members, width {list(width)} | {threads} | {p50:.2f} | {p99:.2f} |")

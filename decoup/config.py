@@ -147,7 +147,12 @@ class VisionConfig:
     lr: float = 1e-3
     val_fraction: float = 0.2  # of episodes
     patience: int = 5
-    width: list[int] = field(default_factory=lambda: [64, 128, 256])
+    # Per-point layer widths. 128 rather than 256 last: ~25% less inference time (the per-step cost in the loop,
+    # benchmarks/vision.py) at no measured loss of accuracy on the quick dataset (BENCHMARKS.md).
+    width: list[int] = field(default_factory=lambda: [64, 128, 128])
+    # Points per training cloud: a fresh random subset of the 1200 for every batch (0 = all). Augments the few
+    # training episodes and cuts an epoch's cost; inference always sees all 1200 points.
+    train_points: int = 600
 
 
 @dataclass
@@ -315,6 +320,9 @@ def validate(cfg: DictConfig) -> None:
     if cfg.il.gamma >= 1 or not 0.0 <= cfg.il.lmbda <= 1.0 or cfg.il.tau > 1:
         raise UserError(f"bad value for 'il.gamma' ({cfg.il.gamma}), 'il.lmbda' ({cfg.il.lmbda}) or 'il.tau' "
                         f"({cfg.il.tau})", "use gamma in (0, 1), lmbda in [0, 1], tau in (0, 1]")
+    if cfg.vision.train_points < 0:
+        raise UserError(f"bad value for 'vision.train_points': {cfg.vision.train_points}",
+                        "use a number of points per training cloud, or 0 for all")
     if cfg.rl.gamma >= 1:
         raise UserError(f"bad value for 'rl.gamma': {cfg.rl.gamma}", "use a discount in (0, 1)")
     if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:

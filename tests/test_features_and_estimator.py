@@ -53,3 +53,34 @@ def test_estimator_replaces_only_the_object_part_and_runs_static_once_per_episod
     est.reset()
     est.observe(cloud)
     assert Counting.calls == 2
+
+
+def test_static_state_is_estimated_again_until_a_cloud_shows_the_handle():
+    static = Counting(1, sum(SIZES[f] for f in STATIC), (8,), (8,))
+    dynamic = Ensemble(1, sum(SIZES[f] for f in DYNAMIC), (8,), (8,))
+    est = StateEstimator({"static": static, "dynamic": dynamic})
+    blind = dict(xyz=torch.rand(1, 1200, 3), rgb=torch.rand(1, 1200, 3), mask=torch.zeros(1, 1200, 3, dtype=torch.bool))
+    seen = blind | dict(mask=blind["mask"].clone())
+    seen["mask"][0, :5, 0] = True  # five handle points
+    Counting.calls = 0
+    for cloud in (blind, blind, seen, seen, blind):
+        est.observe(cloud)
+    assert Counting.calls == 2  # the first (blind) cloud, then the first that shows the handle; never after
+
+
+def test_positions_are_predicted_relative_to_the_handle_points():
+    from decoup.vision.pointnet import anchor
+
+    pts = torch.zeros(2, 1200, 9)
+    pts[..., :3] = torch.rand(2, 1200, 3)
+    pts[0, :4, 6] = 1  # cloud 0 shows four handle points; cloud 1 none, but drawer points
+    pts[1, 10:20, 7] = 1
+    a = anchor(pts)
+    assert torch.allclose(a[0], pts[0, :4, :3].mean(0)) and torch.allclose(a[1], pts[1, 10:20, :3].mean(0))
+    ens = Ensemble(1, 8, (8,), (8,), positions=(1,))
+    torch.nn.init.zeros_(ens.members[0].head[-1].weight)
+    torch.nn.init.zeros_(ens.members[0].head[-1].bias)  # the network says "no offset"
+    mean, _, _ = ens.predict(pts)
+    assert torch.allclose(mean[:, 1:4], a) and torch.equal(mean[:, 4:], torch.zeros(2, 4))
+    y = torch.rand(2, 8)
+    assert torch.allclose(ens.relative(y, a)[:, 1:4], y[:, 1:4] - a)

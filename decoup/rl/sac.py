@@ -92,11 +92,18 @@ def make_loss(cfg, actor, qvalue, act_dim: int, deactivate_vmap: bool = False):
     return loss, SoftUpdate(loss, tau=cfg.rl.tau)
 
 
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused kernel where torch has one for the parameters' device: the same update rule in one
+    kernel instead of a loop over tensors (~1.2 ms of a ~20 ms CPU update; benchmarks/train_rl.py)."""
+    params = list(params)
+    fused = params[0].device.type in ("cpu", "cuda")
+    return torch.optim.Adam(params, lr=lr, fused=fused)
+
+
 def make_optimizers(cfg, loss):
-    critic = list(loss.qvalue_network_params.flatten_keys().values())
-    actor = list(loss.actor_network_params.flatten_keys().values())
-    return dict(actor=torch.optim.Adam(actor, lr=cfg.rl.lr), critic=torch.optim.Adam(critic, lr=cfg.rl.lr),
-                alpha=torch.optim.Adam([loss.log_alpha], lr=cfg.rl.lr))
+    critic = loss.qvalue_network_params.flatten_keys().values()
+    actor = loss.actor_network_params.flatten_keys().values()
+    return dict(actor=adam(actor, cfg.rl.lr), critic=adam(critic, cfg.rl.lr), alpha=adam([loss.log_alpha], cfg.rl.lr))
 
 
 def make_replay_buffer(cfg, scratch_dir=None) -> TensorDictReplayBuffer:

@@ -22,10 +22,10 @@ from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.progress import progress
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
-from decoup.vision.pointnet import Ensemble
+from decoup.vision.pointnet import HANDLE, Ensemble, anchor
 
 KIND = "vision"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: clouds anchored, positions predicted relative to the anchor
 SIZES = dict(LAYOUT.fields)
 
 
@@ -66,9 +66,17 @@ def _slices(fields) -> dict[str, slice]:
     return out
 
 
-def train_ensemble(cfg, x, y, tr_idx, va_idx, name, bar, task) -> tuple[Ensemble, list[dict]]:
+def positions(fields) -> tuple[int, ...]:
+    """Start indices of the xyz part of every pose field (position, quaternion) in a target vector."""
+    s = _slices(fields)
+    return tuple(s[f].start for f in fields if f.endswith("_pose"))
+
+
+def train_ensemble(cfg, x, anchors, y, fields, tr_idx, va_idx, name, bar, task) -> tuple[Ensemble, list[dict]]:
+    """x: anchored clouds, anchors [N, 3]; y: world-frame targets of `fields`."""
     v = cfg.vision
-    ens = Ensemble(v.members, y.shape[1], tuple(v.width))
+    ens = Ensemble(v.members, y.shape[1], tuple(v.width), positions=positions(fields))
+    y = ens.relative(y, anchors)
     ens.mean.copy_(y[tr_idx].mean(0))
     ens.std.copy_(y[tr_idx].std(0).clamp(min=1e-3))
     yn = (y - ens.mean) / ens.std
@@ -85,7 +93,10 @@ def train_ensemble(cfg, x, y, tr_idx, va_idx, name, bar, task) -> tuple[Ensemble
                 b = perm[i:i + v.batch_size]
                 if len(b) < 2:
                     continue
-                loss = ((net(x[b]) - yn[b]) ** 2).mean()
+                xb = x[b]
+                if 0 < v.train_points < xb.shape[1]:
+                    xb = xb[:, torch.randperm(xb.shape[1], generator=gen)[:v.train_points]]
+                loss = ((net(xb) - yn[b]) ** 2).mean()
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
@@ -136,19 +147,30 @@ def run(cfg) -> int:
     val_eps = eps[torch.randperm(len(eps), generator=gen)[:n_val]]
     is_val = torch.isin(episodes, val_eps)
     tr_idx, va_idx = (~is_val).nonzero()[:, 0], is_val.nonzero()[:, 0]
-    with progress("epochs") as bar:
-        task = bar.add_task("train-vision", total=2 * cfg.vision.members * cfg.vision.epochs, status="")
-        static, c1 = train_ensemble(cfg, x, data["static"], tr_idx, va_idx, "static", bar, task)
-        dynamic, c2 = train_ensemble(cfg, x, data["dynamic"], tr_idx, va_idx, "dynamic", bar, task)
     if cfg.vision.test_dataset:
         held = load_frames(store, cfg.vision.test_dataset)
         hx, hy, held_name = held["pts"], held["dynamic"], f"test dataset {held['dataset']}"
     else:
-        hx, hy, held_name = x[va_idx], data["dynamic"][va_idx], "validation episodes"
+        hx, hy, held_name = x[va_idx].clone(), data["dynamic"][va_idx], "validation episodes"
+    anchors = anchor(x)
+    x[..., :3] -= anchors[:, None]  # in place: the dataset can be large
+    with progress("epochs") as bar:
+        task = bar.add_task("train-vision", total=2 * cfg.vision.members * cfg.vision.epochs, status="")
+        static, c1 = train_ensemble(cfg, x, anchors, data["static"], STATIC, tr_idx, va_idx, "static", bar, task)
+        dynamic, c2 = train_ensemble(cfg, x, anchors, data["dynamic"], DYNAMIC, tr_idx, va_idx, "dynamic", bar,
+                                     task)
     metrics = dict(frames=len(x), train_frames=len(tr_idx), held_out=held_name, held_out_frames=len(hx))
     if len(hx):
         mean, spread, members = dynamic.predict(hx)
         metrics["ensemble"] = dynamic_errors(mean, hy)
+        # What the network adds over its anchor alone (the handle points' centroid) where the handle is seen.
+        seen = hx[..., HANDLE].sum(1) > 0
+        metrics["held_out_frames_with_handle_points"] = float(seen.float().mean())
+        if seen.any():
+            pos = dynamic_errors(mean[seen], hy[seen])["handle_pos_err_cm_median"]
+            base = (anchor(hx[seen]) - hy[seen][:, _slices(DYNAMIC)["handle_pose"]][:, :3]).norm(dim=1) * 100
+            metrics["handle_seen"] = dict(handle_pos_err_cm_median=pos,
+                                          handle_points_centroid_err_cm_median=float(base.median()))
         metrics["members"] = [dynamic_errors(members[m], hy) for m in range(members.shape[0])]
         metrics["handle_pos_spread_cm"] = float(spread[:, _slices(DYNAMIC)["handle_pose"]][:, :3].norm(dim=1).mean()
                                                 * 100)
@@ -156,7 +178,8 @@ def run(cfg) -> int:
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
         for name, ens, fields in (("static", static, STATIC), ("dynamic", dynamic, DYNAMIC)):
             torch.save(dict(state_dict=ens.state_dict(), fields=list(fields), members=cfg.vision.members,
-                            width=list(cfg.vision.width), out_dim=sum(SIZES[f] for f in fields)), w.dir / f"{name}.pt")
+                            width=list(cfg.vision.width), out_dim=sum(SIZES[f] for f in fields),
+                            positions=list(ens.positions)), w.dir / f"{name}.pt")
         (w.dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
         loss_curves(c1 + c2, w.dir / "loss_curves.png")
         w.metrics.update({k: v for k, v in metrics.items() if k != "members"})
@@ -174,7 +197,7 @@ def load(store: ArtifactStore, ref: str = "latest", layout: str = LAYOUT.version
     out = {}
     for name in ("static", "dynamic"):
         blob = torch.load(art.file(f"{name}.pt"), weights_only=False)
-        ens = Ensemble(blob["members"], blob["out_dim"], tuple(blob["width"]))
+        ens = Ensemble(blob["members"], blob["out_dim"], tuple(blob["width"]), positions=tuple(blob["positions"]))
         ens.load_state_dict(blob["state_dict"])
         out[name] = ens
     return out

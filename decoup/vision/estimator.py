@@ -1,7 +1,8 @@
 """Vision in the loop: the two PointNet ensembles turn a fused point cloud into s_o, which replaces the object
 part of the policy's state (the paper's ee-v / robot-v). The agent's own part, s_ee, stays proprioception.
 
-The static ensemble (cabinet pose, fully-open poses, travel) runs on the first cloud of an episode only: those
+The static ensemble (cabinet pose, fully-open poses, travel) runs on the first cloud of an episode, and again on
+later ones only until a cloud shows handle points (its anchor is then the handle, not the drawer): those
 quantities do not change within an episode, and it halves the per-step cost. The dynamic one runs every step."""
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import time
 import torch
 
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
+from decoup.vision.pointnet import HANDLE
 
 
 def cloud_tensor(pointcloud: dict) -> torch.Tensor:
@@ -24,11 +26,13 @@ class StateEstimator:
         self.slices = LAYOUT.slices
         self.last: dict[str, torch.Tensor] | None = None
         self.static_est: dict[str, torch.Tensor] | None = None
+        self.static_saw_handle = False
         self.infer_s: list[float] = []
 
     def reset(self) -> None:
         """A new episode: the next cloud estimates the static state again."""
         self.last = self.static_est = None
+        self.static_saw_handle = False
 
     def _predict(self, ens, fields, x) -> dict[str, torch.Tensor]:
         mean, _, _ = ens.predict(x)
@@ -45,10 +49,12 @@ class StateEstimator:
         t0 = time.perf_counter()
         x = cloud_tensor(pointcloud)
         first = self.static_est is None
-        if first:
+        handle_seen = bool((x[..., HANDLE] > 0).any(dim=1).all())
+        if first or (handle_seen and not self.static_saw_handle):
             self.static_est = self._predict(self.static, STATIC, x)
+            self.static_saw_handle = handle_seen
         est = self.static_est | self._predict(self.dynamic, DYNAMIC, x)
-        if not first:  # the per-step cost: the dynamic ensemble only
+        if not first:  # the per-step cost (mostly the dynamic ensemble alone)
             self.infer_s.append(time.perf_counter() - t0)
         self.last = est
         return est

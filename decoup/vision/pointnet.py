@@ -3,6 +3,11 @@
 Input per point: xyz, rgb, three masks (handle, drawer, robot) = 9 channels, 1200 points. A shared per-point MLP,
 max pooling, and an MLP head; M members with independent initializations (and batch orders) per ensemble.
 Targets are normalized by the training set's mean and std; the loss is L2.
+
+Beyond the paper: every cloud is translated so that its anchor (the centroid of the handle's points, or of the
+drawer's where the handle is not seen, or of all non-robot points) is the origin, and positions are predicted
+relative to it. The network then learns a small residual instead of world coordinates: on the quick dataset
+the handle error on test cabinets fell from 6.9 cm to ~2 cm (one member, same data; BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -11,6 +16,24 @@ import torch
 from torch import nn
 
 IN_CHANNELS = 9
+HANDLE, DRAWER, ROBOT = 6, 7, 8  # mask channels
+
+
+def anchor(pts: torch.Tensor) -> torch.Tensor:
+    """[b, n, 9] -> [b, 3]: centroid of the handle's points; of the drawer's where no handle point is seen; of
+    every non-robot point where neither is (and of all points if even those are missing)."""
+    w = torch.ones_like(pts[..., :1])
+    for weights in (1 - pts[..., ROBOT:ROBOT + 1], pts[..., DRAWER:DRAWER + 1], pts[..., HANDLE:HANDLE + 1]):
+        w = torch.where(weights.sum(1, keepdim=True) > 0, weights, w)
+    return (pts[..., :3] * w).sum(1) / w.sum(1)
+
+
+def centered(pts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The cloud translated so its anchor is the origin, and the anchor."""
+    a = anchor(pts)
+    out = pts.clone()
+    out[..., :3] -= a[:, None]
+    return out, a
 
 
 class PointNet(nn.Module):
@@ -34,20 +57,37 @@ class PointNet(nn.Module):
 
 
 class Ensemble(nn.Module):
-    """M PointNets predicting the same normalized targets; `forward` returns [M, b, out]."""
+    """M PointNets predicting the same normalized targets; `forward` takes an anchored cloud and returns
+    [M, b, out]. `positions` are the start indices of the xyz triplets in the targets: those are predicted
+    relative to the cloud's anchor (`relative` for training targets, added back in `predict`)."""
 
-    def __init__(self, members: int, out_dim: int, width=(64, 128, 256), head=(256, 128)):
+    def __init__(self, members: int, out_dim: int, width=(64, 128, 256), head=(256, 128),
+                 positions: tuple[int, ...] = ()):
         super().__init__()
         self.members = nn.ModuleList([PointNet(out_dim, width, head) for _ in range(members)])
+        self.positions = tuple(positions)
         self.register_buffer("mean", torch.zeros(out_dim))
         self.register_buffer("std", torch.ones(out_dim))
 
     def forward(self, pts: torch.Tensor) -> torch.Tensor:
         return torch.stack([m(pts) for m in self.members])
 
+    def _shift(self, y: torch.Tensor, a: torch.Tensor, sign: float) -> torch.Tensor:
+        y = y.clone()
+        for i in self.positions:
+            y[:, i:i + 3] += sign * a
+        return y
+
+    def relative(self, y: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """World-frame targets [b, out] -> the network's targets, given the clouds' anchors [b, 3]."""
+        return self._shift(y, a, -1.0)
+
     @torch.no_grad()
     def predict(self, pts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Denormalized (ensemble mean [b, out], spread = std over members [b, out], members [M, b, out])."""
+        """World-frame estimates from raw clouds: (ensemble mean [b, out], spread = std over members [b, out],
+        members [M, b, out])."""
         self.eval()
-        y = self(pts) * self.std + self.mean
+        x, a = centered(pts)
+        y = self(x) * self.std + self.mean
+        y = torch.stack([self._shift(m, a, 1.0) for m in y])
         return y.mean(0), y.std(0) if y.shape[0] > 1 else torch.zeros_like(y[0]), y
