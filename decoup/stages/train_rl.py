@@ -183,7 +183,7 @@ class Trainer:
             env_steps=c["env_steps"], updates=c["updates"], episodes=c["episodes"], wall_s=round(c["wall_s"], 1),
             train_success=mean(self.recent_success), train_return=mean(self.recent_return),
             eval_success=ev["success_rate"], eval_return=ev["mean_return"], eval_length=ev["mean_length"],
-            alpha=float(self.loss.log_alpha.exp()), **self.last_loss, **rates))
+            alpha=float(self.loss.log_alpha.detach().exp()), **self.last_loss, **rates))
         if self.tb is not None:
             for k, v in self.rows[-1].items():
                 if k != "env_steps":

@@ -100,7 +100,7 @@ def train_ensemble(cfg, x, anchors, y, fields, tr_idx, va_idx, name, bar, task) 
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
-                losses.append(float(loss))
+                losses.append(float(loss.detach()))
             net.eval()
             with torch.no_grad():
                 val = float(((net(x[va_idx]) - yn[va_idx]) ** 2).mean()) if len(va_idx) else float("nan")
