@@ -112,11 +112,12 @@ class DecoupMobilePanda(BaseAgent):
         for link in self.robot.links:
             link.set_collision_group_bit(group=2, bit_idx=ROBOT_COLLISION_BIT, bit=1)
         # The joints' physical velocity limits (PhysX maxJointVelocity, default 100): like a real arm's, they hold
-        # even when a contact (grasping, pulling) kicks a joint past its drive's target.
+        # even when a contact (grasping, pulling) kicks a joint past its drive's target. Set 0.5% inside the limit:
+        # the cap is enforced by the solver, not exactly (3.1423 rad/s measured with a cap of pi).
         limits = dict(zip(BASE_JOINTS, self.base_vel_limit)) | {j: self.arm_vel_limit for j in ARM_JOINTS}
         for name, v in limits.items():
             for joint in self.robot.joints_map[name]._objs:
-                joint.set_max_velocity(float(v))
+                joint.set_max_velocity(float(v) * 0.995)
 
     def finger_points(self) -> torch.Tensor:
         return finger_pad_points((self.finger1_link, self.finger2_link), self.device)
