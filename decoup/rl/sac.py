@@ -84,10 +84,10 @@ def make_qvalue(obs_dim: int, act_dim: int, hidden: list[int], device, layer_nor
     return ValueOperator(module=QNet(feats, net) if feats else net, in_keys=["action", "observation"])
 
 
-def make_loss(cfg, actor, qvalue, act_dim: int, deactivate_vmap: bool = False):
+def make_loss(cfg, actor, qvalue, act_dim: int):
     loss = SACLoss(actor_network=actor, qvalue_network=qvalue, num_qvalue_nets=2, loss_function="l2",
                    delay_actor=False, delay_qvalue=True, alpha_init=cfg.rl.alpha_init,
-                   target_entropy=-float(act_dim), deactivate_vmap=deactivate_vmap)  # the usual -|A|
+                   target_entropy=-float(act_dim))  # the usual -|A|
     loss.make_value_estimator(gamma=cfg.rl.gamma)
     return loss, SoftUpdate(loss, tau=cfg.rl.tau)
 

@@ -35,6 +35,9 @@ ROBOT_COLLISION_BIT = 30  # shared with the ground only: the robot does not touc
 # URDF; tests/test_sim_agents.py checks it against the floating gripper's start pose.
 REST_LIFT = 0.654
 REST_ARM = [1.051, -1.033, -1.59, -2.129, 1.91, 2.851, 0.901]
+# PhysX enforces a joint's velocity cap closely, not exactly (3.1423 rad/s measured with a cap of pi): the caps
+# sit 0.5% inside the controller's limits so measured joint speeds stay under them.
+VEL_CAP_MARGIN = 0.995
 HAND_REST_IN_BASE = (0.5, -0.3, 0.7)  # where the rest configuration puts the hand, in the base frame
 
 # Three cameras on the mobile base, 1.5 m high, looking forward and down, yawed -40 / 0 / +40 degrees.
@@ -112,12 +115,11 @@ class DecoupMobilePanda(BaseAgent):
         for link in self.robot.links:
             link.set_collision_group_bit(group=2, bit_idx=ROBOT_COLLISION_BIT, bit=1)
         # The joints' physical velocity limits (PhysX maxJointVelocity, default 100): like a real arm's, they hold
-        # even when a contact (grasping, pulling) kicks a joint past its drive's target. Set 0.5% inside the limit:
-        # the cap is enforced by the solver, not exactly (3.1423 rad/s measured with a cap of pi).
+        # even when a contact (grasping, pulling) kicks a joint past its drive's target.
         limits = dict(zip(BASE_JOINTS, self.base_vel_limit)) | {j: self.arm_vel_limit for j in ARM_JOINTS}
         for name, v in limits.items():
             for joint in self.robot.joints_map[name]._objs:
-                joint.set_max_velocity(float(v) * 0.995)
+                joint.set_max_velocity(float(v) * VEL_CAP_MARGIN)
 
     def finger_points(self) -> torch.Tensor:
         return finger_pad_points((self.finger1_link, self.finger2_link), self.device)

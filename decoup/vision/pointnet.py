@@ -73,9 +73,10 @@ class Ensemble(nn.Module):
         return torch.stack([m(pts) for m in self.members])
 
     def _shift(self, y: torch.Tensor, a: torch.Tensor, sign: float) -> torch.Tensor:
+        """y [..., b, out] with `sign * a` [b, 3] added to every position triplet."""
         y = y.clone()
         for i in self.positions:
-            y[:, i:i + 3] += sign * a
+            y[..., i:i + 3] += sign * a
         return y
 
     def relative(self, y: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
@@ -88,6 +89,5 @@ class Ensemble(nn.Module):
         members [M, b, out])."""
         self.eval()
         x, a = centered(pts)
-        y = self(x) * self.std + self.mean
-        y = torch.stack([self._shift(m, a, 1.0) for m in y])
+        y = self._shift(self(x) * self.std + self.mean, a, 1.0)
         return y.mean(0), y.std(0) if y.shape[0] > 1 else torch.zeros_like(y[0]), y
