@@ -135,7 +135,8 @@ class ArtifactStore:
                 "id": run_id,
                 "kind": kind,
                 "schema_version": schema_version,
-                "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+                # microseconds: 'latest' must order two artifacts made in the same second (ids tie-break at random)
+                "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="microseconds"),
                 "code_version": code_version(),
                 "parents": dict(parents or {}),
                 "config": config,

@@ -35,6 +35,12 @@ def test_manifest_records_everything(tmp_path):
     assert m["created"] and m["code_version"].startswith("0.")
 
 
+def test_latest_is_the_last_written_even_within_one_second(tmp_path):
+    store = ArtifactStore(tmp_path)
+    ids = [_write(store, run_id=f"20261213-000000-{tag}").id for tag in ("ffffff", "000000", "888888")]
+    assert store.resolve("policy").id == ids[-1]  # not the largest random suffix
+
+
 def test_lineage_resolves_parent(tmp_path):
     store = ArtifactStore(tmp_path)
     parent = _write(store, kind="dataset")
