@@ -1,5 +1,6 @@
-"""Vision speed on this CPU: PointNet ensemble inference per control step (one 1200-point cloud, the default
-network and the earlier wider one; the dynamic ensemble each step, the static one once per episode) and MCAP read throughput (frames/s through decoup.viz.mcap_io.read_frames).
+"""Vision speed on this CPU: PointNet ensemble inference per control step (one 1200-point cloud; the default
+networks, without the handle ensemble, and the earlier wider ones; the dynamic and handle ensembles each step, the
+static one once per episode) and MCAP read throughput (frames/s through decoup.viz.mcap_io.read_frames).
 
     .venv/bin/python benchmarks/vision.py [--members 3] [--frames 400] [--repeat 200]
 
@@ -24,11 +25,15 @@ from decoup.vision.pointnet import Ensemble
 SIZES = dict(LAYOUT.fields)
 
 
-def inference_ms(members: int, width: tuple[int, ...], repeat: int, threads: int) -> tuple[float, float]:
+def inference_ms(members: int, width: tuple[int, ...], handle_points: int, repeat: int,
+                 threads: int) -> tuple[float, float]:
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    est = StateEstimator({"static": Ensemble(members, sum(SIZES[f] for f in STATIC), width),
-                          "dynamic": Ensemble(members, sum(SIZES[f] for f in DYNAMIC), width)})
+    ensembles = {"static": Ensemble(members, sum(SIZES[f] for f in STATIC), width, fields=STATIC),
+                 "dynamic": Ensemble(members, sum(SIZES[f] for f in DYNAMIC), width, fields=DYNAMIC)}
+    if handle_points:
+        ensembles["handle"] = Ensemble(members, 7, width, positions=(0,), fields=("handle_pose",), crop=handle_points)
+    est = StateEstimator(ensembles)
     cloud = dict(xyz=torch.rand(1, 1200, 3), rgb=torch.rand(1, 1200, 3), mask=torch.rand(1, 1200, 3) > 0.7)
     for _ in range(10):
         est.observe(cloud)
@@ -66,11 +71,13 @@ def main() -> None:
     a = ap.parse_args()
     print("| ensembles | torch threads | ms/step p50 | ms/step p99 |")
     print("|---|---|---|---|")
-    default = tuple(VisionConfig().width)
-    for members, width in ((a.members, default), (a.members, (64, 128, 256)), (5, default)):
+    default, crop = tuple(VisionConfig().width), VisionConfig().handle_points
+    for members, width, k in ((a.members, default, crop), (a.members, default, 0), (a.members, (64, 128, 256), 0),
+                              (5, default, crop)):
         for threads in (1, 2):
-            p50, p99 = inference_ms(members, width, a.repeat, threads)
-            print(f"| {members} members, width {list(width)} | {threads} | {p50:.2f} | {p99:.2f} |")
+            p50, p99 = inference_ms(members, width, k, a.repeat, threads)
+            handle = f", handle crop {k}" if k else ", no handle ensemble"
+            print(f"| {members} members, width {list(width)}{handle} | {threads} | {p50:.2f} | {p99:.2f} |")
     fps, kib = mcap_read_fps(a.frames)
     print(f"\nMCAP read: {fps:.0f} frames/s ({kib:.0f} KiB per frame, {a.frames} frames, JSON + base64 points)")
 

@@ -137,7 +137,7 @@ class CollectConfig:
 
 @dataclass
 class VisionConfig:
-    """`decoup train-vision`: static and dynamic PointNet ensembles."""
+    """`decoup train-vision`: static and dynamic PointNet ensembles (and a handle ensemble on a crop)."""
 
     dataset: str = "latest"  # the dataset artifact to train on
     test_dataset: str = ""  # optional held-out dataset artifact (e.g. collected with --split test)
@@ -153,6 +153,11 @@ class VisionConfig:
     # Points per training cloud: a fresh random subset of the 1200 for every batch (0 = all). Augments the few
     # training episodes and cuts an epoch's cost; inference always sees all 1200 points.
     train_points: int = 600
+    # Beyond the paper: a third ensemble sees only the cloud's N points nearest its anchor and predicts the handle
+    # pose, replacing the dynamic ensemble's. The global network memorizes the training handles (2.3 cm on test
+    # cabinets where the handle is seen, worse than the handle points' centroid); the crop generalizes (1.1 cm,
+    # benchmarks/vision_handle_crop.py). 0 = no handle ensemble (the paper's two).
+    handle_points: int = 128
 
 
 @dataclass
@@ -320,6 +325,9 @@ def validate(cfg: DictConfig) -> None:
     if cfg.il.gamma >= 1 or not 0.0 <= cfg.il.lmbda <= 1.0 or cfg.il.tau > 1:
         raise UserError(f"bad value for 'il.gamma' ({cfg.il.gamma}), 'il.lmbda' ({cfg.il.lmbda}) or 'il.tau' "
                         f"({cfg.il.tau})", "use gamma in (0, 1), lmbda in [0, 1], tau in (0, 1]")
+    if cfg.vision.handle_points < 0:
+        raise UserError(f"bad value for 'vision.handle_points': {cfg.vision.handle_points}",
+                        "use a number of points for the handle ensemble's crop, or 0 for none")
     if cfg.vision.train_points < 0:
         raise UserError(f"bad value for 'vision.train_points': {cfg.vision.train_points}",
                         "use a number of points per training cloud, or 0 for all")

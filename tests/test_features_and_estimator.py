@@ -35,8 +35,8 @@ class Counting(Ensemble):
 
 def test_estimator_replaces_only_the_object_part_and_runs_static_once_per_episode():
     torch.manual_seed(0)
-    static = Counting(2, sum(SIZES[f] for f in STATIC), (8, 16), (16,))
-    dynamic = Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8, 16), (16,))
+    static = Counting(2, sum(SIZES[f] for f in STATIC), (8, 16), (16,), fields=STATIC)
+    dynamic = Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8, 16), (16,), fields=DYNAMIC)
     est = StateEstimator({"static": static, "dynamic": dynamic})
     cloud = dict(xyz=torch.rand(1, 1200, 3), rgb=torch.rand(1, 1200, 3), mask=torch.rand(1, 1200, 3) > 0.5)
     Counting.calls = 0
@@ -56,8 +56,8 @@ def test_estimator_replaces_only_the_object_part_and_runs_static_once_per_episod
 
 
 def test_static_state_is_estimated_again_until_a_cloud_shows_the_handle():
-    static = Counting(1, sum(SIZES[f] for f in STATIC), (8,), (8,))
-    dynamic = Ensemble(1, sum(SIZES[f] for f in DYNAMIC), (8,), (8,))
+    static = Counting(1, sum(SIZES[f] for f in STATIC), (8,), (8,), fields=STATIC)
+    dynamic = Ensemble(1, sum(SIZES[f] for f in DYNAMIC), (8,), (8,), fields=DYNAMIC)
     est = StateEstimator({"static": static, "dynamic": dynamic})
     blind = dict(xyz=torch.rand(1, 1200, 3), rgb=torch.rand(1, 1200, 3), mask=torch.zeros(1, 1200, 3, dtype=torch.bool))
     seen = blind | dict(mask=blind["mask"].clone())
@@ -84,3 +84,28 @@ def test_positions_are_predicted_relative_to_the_handle_points():
     assert torch.allclose(mean[:, 1:4], a) and torch.equal(mean[:, 4:], torch.zeros(2, 4))
     y = torch.rand(2, 8)
     assert torch.allclose(ens.relative(y, a)[:, 1:4], y[:, 1:4] - a)
+
+
+def test_the_handle_ensemble_sees_the_nearest_points_and_overrides_the_dynamic_handle_pose():
+    from decoup.vision.pointnet import anchor, nearest
+
+    torch.manual_seed(0)
+    pts = torch.zeros(1, 1200, 9)
+    pts[..., :3] = torch.rand(1, 1200, 3)
+    pts[0, :4, 6] = 1
+    x = pts.clone()
+    x[..., :3] -= anchor(pts)[:, None]
+    crop = nearest(x, 16)
+    far = x[0, :, :3].norm(dim=-1).sort().values
+    assert crop.shape == (1, 16, 9) and torch.allclose(crop[0, :, :3].norm(dim=-1).max(), far[15])
+    dynamic = Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8,), (8,), fields=DYNAMIC)
+    handle = Ensemble(2, 7, (8,), (8,), positions=(0,), fields=("handle_pose",), crop=16)
+    seen = []
+    handle.members[0].register_forward_pre_hook(lambda _, args: seen.append(args[0].shape))
+    est = StateEstimator({"static": Ensemble(2, sum(SIZES[f] for f in STATIC), (8,), (8,), fields=STATIC),
+                          "dynamic": dynamic, "handle": handle})
+    cloud = dict(xyz=pts[..., :3], rgb=pts[..., 3:6], mask=pts[..., 6:] > 0)
+    out = est.observe(cloud)
+    assert seen == [(1, 16, 9)]  # the crop, not the whole cloud
+    assert torch.equal(out["handle_pose"], handle.predict(pts)[0])
+    assert torch.equal(out["link_pose"], dynamic.predict(pts)[0][:, :7])

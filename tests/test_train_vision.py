@@ -24,14 +24,18 @@ def test_smoke_vision_artifact_predicts_the_declared_layout(tmp_path):
     assert art.manifest["state_layout"] == LAYOUT.version
     assert art.manifest["parents"]["dataset"] == store.resolve("dataset").id
     assert art.manifest["static_fields"] == list(STATIC) and art.manifest["dynamic_fields"] == list(DYNAMIC)
+    assert art.manifest["ensembles"] == {"static": list(STATIC), "dynamic": list(DYNAMIC), "handle": ["handle_pose"]}
     metrics = json.loads(art.file("metrics.json").read_text())
     assert len(metrics["members"]) == 2 and "handle_pos_err_cm_median" in metrics["ensemble"]
+    assert "handle_pos_err_cm_median" in metrics["dynamic_ensemble_alone"]
     sizes = dict(LAYOUT.fields)
     ens = train_vision.load(store)
+    assert ens["handle"].crop == 128
     pts = torch.rand(3, 1200, 9)
     mean, spread, members = ens["dynamic"].predict(pts)
     assert mean.shape == (3, sum(sizes[f] for f in DYNAMIC)) and members.shape[0] == 2
     assert ens["static"].predict(pts)[0].shape == (3, sum(sizes[f] for f in STATIC))
+    assert ens["handle"].predict(pts)[0].shape == (3, 7)
     assert list((tmp_path / "cache").glob("vision-*.pt"))  # decoded once, cached
     # An artifact that predicts another layout is refused with one line.
     m = json.loads((art.path / "manifest.json").read_text())

@@ -1,12 +1,15 @@
-"""`decoup train-vision`: two PointNet ensembles on a `dataset` artifact, one for the static object state
-(cabinet pose, fully-open link and handle poses, travel) and one for the dynamic state (link and handle poses
-now, opening). Validation split by episode, early stopping, L2 on normalized targets.
+"""`decoup train-vision`: PointNet ensembles on a `dataset` artifact, one for the static object state (cabinet
+pose, fully-open link and handle poses, travel) and one for the dynamic state (link and handle poses now,
+opening), as in the paper; beyond it, a third (`vision.handle_points` > 0) sees only the points nearest the
+anchor and predicts the handle pose, which replaces the dynamic one's. Validation split by episode, early
+stopping, L2 on normalized targets.
 
 The MCAP shards are decoded once into a cached tensor file keyed by the dataset's file hashes
 (<outputs_dir>/cache/). Metrics on held-out frames (the validation episodes, or `vision.test_dataset`, e.g. one
 collected on the test cabinets): handle position error (cm), opening error (cm), handle orientation error (deg),
-per member and for the ensemble mean, and the ensemble's spread. Artifact `vision`: static.pt, dynamic.pt,
-metrics.json, loss_curves.png, the state layout it predicts.
+per member and for the ensemble mean, and the ensemble's spread; also the dynamic ensemble alone and the handle
+points' centroid alone, for comparison. Artifact `vision`: <ensemble>.pt, metrics.json, loss_curves.png, the
+state layout it predicts.
 """
 
 from __future__ import annotations
@@ -22,11 +25,12 @@ from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.progress import progress
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
-from decoup.vision.pointnet import HANDLE, Ensemble, anchor
+from decoup.vision.estimator import DYNAMIC_GROUPS, SIZES, predict_fields
+from decoup.vision.pointnet import HANDLE, Ensemble, anchor, nearest
 
 KIND = "vision"
-SCHEMA_VERSION = 2  # 2: clouds anchored, positions predicted relative to the anchor
-SIZES = dict(LAYOUT.fields)
+SCHEMA_VERSION = 3  # 2: clouds anchored, positions predicted relative to the anchor; 3: ensembles name their
+# fields and crop, and an optional handle ensemble
 
 
 def load_frames(store: ArtifactStore, ref: str) -> dict:
@@ -72,17 +76,23 @@ def positions(fields) -> tuple[int, ...]:
     return tuple(s[f].start for f in fields if f.endswith("_pose"))
 
 
-def train_ensemble(cfg, x, anchors, y, fields, tr_idx, va_idx, name, bar, task) -> tuple[Ensemble, list[dict]]:
-    """x: anchored clouds, anchors [N, 3]; y: world-frame targets of `fields`."""
+def groups(v) -> list[tuple[str, tuple[str, ...], int]]:
+    """The ensembles to train: (name, fields, crop)."""
+    out = [("static", STATIC, 0), ("dynamic", DYNAMIC, 0)]
+    return out + ([("handle", ("handle_pose",), v.handle_points)] if v.handle_points else [])
+
+
+def train_ensemble(cfg, x, anchors, y, fields, crop, tr_idx, va_idx, name, seed, bar, task) -> tuple[Ensemble, list]:
+    """x: anchored clouds (cropped to `crop` points already), anchors [N, 3]; y: world-frame targets of `fields`."""
     v = cfg.vision
-    ens = Ensemble(v.members, y.shape[1], tuple(v.width), positions=positions(fields))
+    ens = Ensemble(v.members, y.shape[1], tuple(v.width), positions=positions(fields), fields=fields, crop=crop)
     y = ens.relative(y, anchors)
     ens.mean.copy_(y[tr_idx].mean(0))
     ens.std.copy_(y[tr_idx].std(0).clamp(min=1e-3))
     yn = (y - ens.mean) / ens.std
     curves = []
     for m, net in enumerate(ens.members):
-        gen = torch.Generator().manual_seed(cfg.seed * 1000 + m + (0 if name == "static" else 500))
+        gen = torch.Generator().manual_seed(cfg.seed * 1000 + m + seed)
         opt = torch.optim.Adam(net.parameters(), lr=v.lr)
         best, best_state, bad = float("inf"), None, 0
         for epoch in range(v.epochs):
@@ -134,6 +144,30 @@ def dynamic_errors(pred: torch.Tensor, true: torch.Tensor) -> dict:
                 opening_err_cm_median=float(opening.median()), handle_rot_err_deg_median=float(ang.median()))
 
 
+def held_out_metrics(ensembles: dict, hx: torch.Tensor, hy: torch.Tensor) -> dict:
+    """Errors of the dynamic estimate (the dynamic ensemble, its handle pose replaced by the handle ensemble's)
+    on held-out clouds hx against their world-frame dynamic state hy."""
+    def dynamic_vectors(groups):  # (mean, spread, members), each over DYNAMIC's layout
+        est = predict_fields(ensembles, groups, hx)
+        return tuple(torch.cat([est[f][i] for f in DYNAMIC], -1) for i in range(3))
+
+    mean, spread, members = dynamic_vectors(DYNAMIC_GROUPS)
+    out = dict(ensemble=dynamic_errors(mean, hy))
+    if "handle" in ensembles:
+        out["dynamic_ensemble_alone"] = dynamic_errors(dynamic_vectors(("dynamic",))[0], hy)
+    # What the networks add over their anchor alone (the handle points' centroid) where the handle is seen.
+    seen = hx[..., HANDLE].sum(1) > 0
+    out["held_out_frames_with_handle_points"] = float(seen.float().mean())
+    hp = _slices(DYNAMIC)["handle_pose"]
+    if seen.any():
+        base = (anchor(hx[seen]) - hy[seen][:, hp][:, :3]).norm(dim=1) * 100
+        pos = dynamic_errors(mean[seen], hy[seen])["handle_pos_err_cm_median"]
+        out["handle_seen"] = dict(handle_pos_err_cm_median=pos, handle_points_centroid_err_cm_median=float(base.median()))
+    out["members"] = [dynamic_errors(members[m], hy) for m in range(members.shape[0])]
+    out["handle_pos_spread_cm"] = float(spread[:, hp][:, :3].norm(dim=1).mean() * 100)
+    return out
+
+
 def run(cfg) -> int:
     from decoup.viz.plots import loss_curves
 
@@ -154,36 +188,32 @@ def run(cfg) -> int:
         hx, hy, held_name = x[va_idx].clone(), data["dynamic"][va_idx], "validation episodes"
     anchors = anchor(x)
     x[..., :3] -= anchors[:, None]  # in place: the dataset can be large
+    targets = {f: data[k][:, sl] for k, fields in (("static", STATIC), ("dynamic", DYNAMIC))
+               for f, sl in _slices(fields).items()}
+    plan = groups(cfg.vision)
+    ensembles, curves = {}, []
     with progress("epochs") as bar:
-        task = bar.add_task("train-vision", total=2 * cfg.vision.members * cfg.vision.epochs, status="")
-        static, c1 = train_ensemble(cfg, x, anchors, data["static"], STATIC, tr_idx, va_idx, "static", bar, task)
-        dynamic, c2 = train_ensemble(cfg, x, anchors, data["dynamic"], DYNAMIC, tr_idx, va_idx, "dynamic", bar,
-                                     task)
+        task = bar.add_task("train-vision", total=len(plan) * cfg.vision.members * cfg.vision.epochs, status="")
+        for i, (name, fields, crop) in enumerate(plan):
+            y = torch.cat([targets[f] for f in fields], 1)
+            ensembles[name], c = train_ensemble(cfg, nearest(x, crop), anchors, y, fields, crop, tr_idx, va_idx,
+                                                name, 500 * i, bar, task)
+            curves += c
     metrics = dict(frames=len(x), train_frames=len(tr_idx), held_out=held_name, held_out_frames=len(hx))
     if len(hx):
-        mean, spread, members = dynamic.predict(hx)
-        metrics["ensemble"] = dynamic_errors(mean, hy)
-        # What the network adds over its anchor alone (the handle points' centroid) where the handle is seen.
-        seen = hx[..., HANDLE].sum(1) > 0
-        metrics["held_out_frames_with_handle_points"] = float(seen.float().mean())
-        if seen.any():
-            pos = dynamic_errors(mean[seen], hy[seen])["handle_pos_err_cm_median"]
-            base = (anchor(hx[seen]) - hy[seen][:, _slices(DYNAMIC)["handle_pose"]][:, :3]).norm(dim=1) * 100
-            metrics["handle_seen"] = dict(handle_pos_err_cm_median=pos,
-                                          handle_points_centroid_err_cm_median=float(base.median()))
-        metrics["members"] = [dynamic_errors(members[m], hy) for m in range(members.shape[0])]
-        metrics["handle_pos_spread_cm"] = float(spread[:, _slices(DYNAMIC)["handle_pose"]][:, :3].norm(dim=1).mean()
-                                                * 100)
+        metrics |= held_out_metrics(ensembles, hx, hy)
     parents = {"dataset": data["dataset"]}
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
-        for name, ens, fields in (("static", static, STATIC), ("dynamic", dynamic, DYNAMIC)):
-            torch.save(dict(state_dict=ens.state_dict(), fields=list(fields), members=cfg.vision.members,
-                            width=list(cfg.vision.width), out_dim=sum(SIZES[f] for f in fields),
-                            positions=list(ens.positions)), w.dir / f"{name}.pt")
+        for name, ens in ensembles.items():
+            torch.save(dict(state_dict=ens.state_dict(), fields=list(ens.fields), crop=ens.crop,
+                            members=cfg.vision.members, width=list(cfg.vision.width),
+                            out_dim=sum(SIZES[f] for f in ens.fields), positions=list(ens.positions)),
+                       w.dir / f"{name}.pt")
         (w.dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
-        loss_curves(c1 + c2, w.dir / "loss_curves.png")
+        loss_curves(curves, w.dir / "loss_curves.png")
         w.metrics.update({k: v for k, v in metrics.items() if k != "members"})
-        w.extra.update(state_layout=LAYOUT.version, static_fields=list(STATIC), dynamic_fields=list(DYNAMIC))
+        w.extra.update(state_layout=LAYOUT.version, static_fields=list(STATIC), dynamic_fields=list(DYNAMIC),
+                       ensembles={name: list(ens.fields) for name, ens in ensembles.items()})
     e = metrics.get("ensemble", {})
     Console().print(f"vision: {store.root / KIND / w.run_id}  (held-out: {held_name}, handle position error "
                     f"median {e.get('handle_pos_err_cm_median', float('nan')):.2f} cm, opening "
@@ -192,12 +222,13 @@ def run(cfg) -> int:
 
 
 def load(store: ArtifactStore, ref: str = "latest", layout: str = LAYOUT.version) -> dict[str, Ensemble]:
-    """The two ensembles of a vision artifact; refused when it predicts another state layout."""
+    """The ensembles of a vision artifact by name; refused when it predicts another state layout."""
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION, expect={"state_layout": layout})
     out = {}
-    for name in ("static", "dynamic"):
+    for name in art.manifest["ensembles"]:
         blob = torch.load(art.file(f"{name}.pt"), weights_only=False)
-        ens = Ensemble(blob["members"], blob["out_dim"], tuple(blob["width"]), positions=tuple(blob["positions"]))
+        ens = Ensemble(blob["members"], blob["out_dim"], tuple(blob["width"]), positions=tuple(blob["positions"]),
+                       fields=tuple(blob["fields"]), crop=blob["crop"])
         ens.load_state_dict(blob["state_dict"])
         out[name] = ens
     return out

@@ -1,9 +1,10 @@
-"""Vision in the loop: the two PointNet ensembles turn a fused point cloud into s_o, which replaces the object
-part of the policy's state (the paper's ee-v / robot-v). The agent's own part, s_ee, stays proprioception.
+"""Vision in the loop: the PointNet ensembles turn a fused point cloud into s_o, which replaces the object part of
+the policy's state (the paper's ee-v / robot-v). The agent's own part, s_ee, stays proprioception.
 
 The static ensemble (cabinet pose, fully-open poses, travel) runs on the first cloud of an episode, and again on
 later ones only until a cloud shows handle points (its anchor is then the handle, not the drawer): those
-quantities do not change within an episode, and it halves the per-step cost. The dynamic one runs every step."""
+quantities do not change within an episode, and it halves the per-step cost. The dynamic ensembles run every
+step: the dynamic one, then the handle one (if the artifact has it), whose handle pose replaces the dynamic one's."""
 
 from __future__ import annotations
 
@@ -11,8 +12,12 @@ import time
 
 import torch
 
-from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
+from decoup.sim.state import LAYOUT
 from decoup.vision.pointnet import HANDLE
+
+STATIC_GROUPS = ("static",)
+DYNAMIC_GROUPS = ("dynamic", "handle")  # a later ensemble overrides the fields it shares with an earlier one
+SIZES = dict(LAYOUT.fields)
 
 
 def cloud_tensor(pointcloud: dict) -> torch.Tensor:
@@ -20,9 +25,27 @@ def cloud_tensor(pointcloud: dict) -> torch.Tensor:
     return torch.cat([pointcloud["xyz"], pointcloud["rgb"], pointcloud["mask"].float()], dim=-1).float()
 
 
+@torch.no_grad()
+def predict_fields(ensembles: dict, groups: tuple[str, ...], x: torch.Tensor) -> dict[str, tuple]:
+    """World-frame estimates per state field from the named ensembles present, in order:
+    {field: (mean [b, n], spread [b, n], members [M, b, n])}."""
+    out = {}
+    for name in groups:
+        if name not in ensembles:
+            continue
+        ens = ensembles[name]
+        mean, spread, members = ens.predict(x)
+        i = 0
+        for f in ens.fields:
+            n = SIZES[f]
+            out[f] = (mean[:, i:i + n], spread[:, i:i + n], members[..., i:i + n])
+            i += n
+    return out
+
+
 class StateEstimator:
     def __init__(self, ensembles: dict):
-        self.static, self.dynamic = ensembles["static"], ensembles["dynamic"]
+        self.ensembles = ensembles
         self.slices = LAYOUT.slices
         self.last: dict[str, torch.Tensor] | None = None
         self.static_est: dict[str, torch.Tensor] | None = None
@@ -34,14 +57,8 @@ class StateEstimator:
         self.last = self.static_est = None
         self.static_saw_handle = False
 
-    def _predict(self, ens, fields, x) -> dict[str, torch.Tensor]:
-        mean, _, _ = ens.predict(x)
-        out, i = {}, 0
-        for f in fields:
-            n = self.slices[f].stop - self.slices[f].start
-            out[f] = mean[:, i:i + n]
-            i += n
-        return out
+    def _means(self, groups, x) -> dict[str, torch.Tensor]:
+        return {f: v[0] for f, v in predict_fields(self.ensembles, groups, x).items()}
 
     @torch.no_grad()
     def observe(self, pointcloud: dict) -> dict[str, torch.Tensor]:
@@ -51,10 +68,10 @@ class StateEstimator:
         first = self.static_est is None
         handle_seen = bool((x[..., HANDLE] > 0).any(dim=1).all())
         if first or (handle_seen and not self.static_saw_handle):
-            self.static_est = self._predict(self.static, STATIC, x)
+            self.static_est = self._means(STATIC_GROUPS, x)
             self.static_saw_handle = handle_seen
-        est = self.static_est | self._predict(self.dynamic, DYNAMIC, x)
-        if not first:  # the per-step cost (mostly the dynamic ensemble alone)
+        est = self.static_est | self._means(DYNAMIC_GROUPS, x)
+        if not first:  # the per-step cost (the dynamic ensembles alone)
             self.infer_s.append(time.perf_counter() - t0)
         self.last = est
         return est

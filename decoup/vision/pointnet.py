@@ -7,7 +7,9 @@ Targets are normalized by the training set's mean and std; the loss is L2.
 Beyond the paper: every cloud is translated so that its anchor (the centroid of the handle's points, or of the
 drawer's where the handle is not seen, or of all non-robot points) is the origin, and positions are predicted
 relative to it. The network then learns a small residual instead of world coordinates: on the quick dataset
-the handle error on test cabinets fell from 6.9 cm to ~2 cm (one member, same data; BENCHMARKS.md).
+the handle error on test cabinets fell from 6.9 cm to ~2 cm (one member, same data; BENCHMARKS.md). An ensemble
+with `crop=k` sees only the k points nearest the anchor (the handle ensemble): local geometry, which generalizes
+to unseen handles better than the whole cabinet, which the network memorizes.
 """
 
 from __future__ import annotations
@@ -36,6 +38,14 @@ def centered(pts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return out, a
 
 
+def nearest(x: torch.Tensor, k: int) -> torch.Tensor:
+    """An anchored cloud [b, n, 9] -> its k points nearest the origin (the anchor) [b, k, 9]."""
+    if not 0 < k < x.shape[1]:
+        return x
+    idx = x[..., :3].norm(dim=-1).topk(k, dim=1, largest=False).indices
+    return torch.gather(x, 1, idx[..., None].expand(-1, -1, x.shape[-1]))
+
+
 class PointNet(nn.Module):
     def __init__(self, out_dim: int, width: tuple[int, ...] = (64, 128, 256), head: tuple[int, ...] = (256, 128)):
         super().__init__()
@@ -57,15 +67,16 @@ class PointNet(nn.Module):
 
 
 class Ensemble(nn.Module):
-    """M PointNets predicting the same normalized targets; `forward` takes an anchored cloud and returns
-    [M, b, out]. `positions` are the start indices of the xyz triplets in the targets: those are predicted
-    relative to the cloud's anchor (`relative` for training targets, added back in `predict`)."""
+    """M PointNets predicting the same normalized targets; `forward` takes an anchored (and cropped) cloud and
+    returns [M, b, out]. `positions` are the start indices of the xyz triplets in the targets: those are predicted
+    relative to the cloud's anchor (`relative` for training targets, added back in `predict`). `fields` names the
+    state-layout fields the targets concatenate; `crop` > 0: the members see the `crop` points nearest the anchor."""
 
     def __init__(self, members: int, out_dim: int, width=(64, 128, 256), head=(256, 128),
-                 positions: tuple[int, ...] = ()):
+                 positions: tuple[int, ...] = (), fields: tuple[str, ...] = (), crop: int = 0):
         super().__init__()
         self.members = nn.ModuleList([PointNet(out_dim, width, head) for _ in range(members)])
-        self.positions = tuple(positions)
+        self.positions, self.fields, self.crop = tuple(positions), tuple(fields), int(crop)
         self.register_buffer("mean", torch.zeros(out_dim))
         self.register_buffer("std", torch.ones(out_dim))
 
@@ -89,5 +100,5 @@ class Ensemble(nn.Module):
         members [M, b, out])."""
         self.eval()
         x, a = centered(pts)
-        y = self._shift(self(x) * self.std + self.mean, a, 1.0)
+        y = self._shift(self(nearest(x, self.crop)) * self.std + self.mean, a, 1.0)
         return y.mean(0), y.std(0) if y.shape[0] > 1 else torch.zeros_like(y[0]), y

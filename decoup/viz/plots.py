@@ -61,8 +61,10 @@ def learning_curve(rows: list[dict], path: Path, title: str = "") -> None:
 
 def loss_curves(rows: list[dict], path: Path) -> None:
     """Train (dashed) and validation (solid) L2 loss per epoch, per ensemble member."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
-    for ax, name in zip(axes, ("static", "dynamic")):
+    names = list(dict.fromkeys(r["ensemble"] for r in rows)) or ["static", "dynamic"]
+    fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 3.6), sharey=True, squeeze=False)
+    axes = axes[0]
+    for ax, name in zip(axes, names):
         for m in sorted({r["member"] for r in rows if r["ensemble"] == name}):
             rr = [r for r in rows if r["ensemble"] == name and r["member"] == m]
             line, = ax.plot([r["epoch"] for r in rr], [r["val"] for r in rr], label=f"member {m} val")
