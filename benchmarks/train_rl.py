@@ -105,8 +105,7 @@ def bench_updates(cfg, specs, n_updates: int, rounds: int) -> dict:
     rates = {k: [] for k in ("train_rl", *refs)}
     for _ in range(rounds):  # alternating, so load changes hit every side alike
         t = time.perf_counter()
-        for _ in range(n_updates):
-            trainer.update()
+        trainer.update(n_updates)  # as the loop calls it: the batches of a chunk of updates sampled together
         rates["train_rl"].append(n_updates / (time.perf_counter() - t))
         for name, ref in refs.items():
             t = time.perf_counter()

@@ -44,10 +44,12 @@ def record(env, episodes: int, seed: int, max_steps: int, on_episode=None) -> Te
     return torch.cat(parts)
 
 
-def mixed_batch(online, demos, batch_size: int, demo_ratio: float) -> TensorDict:
-    """A batch with round(batch_size * demo_ratio) demonstration transitions and the rest from `online`."""
+def mixed_batch(online, demos, batch_size: int, demo_ratio: float, n: int = 1) -> TensorDict:
+    """n batches [n, batch_size], each with round(batch_size * demo_ratio) demonstration transitions and the rest
+    from `online`. Both buffers sample uniformly with replacement, so one draw of n * k indices is n draws of k:
+    one call instead of n saves the replay buffer's per-call overhead (~0.7 ms of a ~25 ms update on CPU)."""
     n_demo = int(round(batch_size * demo_ratio)) if demos is not None and len(demos) else 0
     if n_demo == 0:
-        return online.sample(batch_size)
-    return torch.cat([online.sample(batch_size - n_demo).select(*LOSS_KEYS),
-                      demos.sample(n_demo).select(*LOSS_KEYS)])
+        return online.sample(n * batch_size).reshape(n, batch_size)
+    return torch.cat([online.sample(n * (batch_size - n_demo)).select(*LOSS_KEYS).reshape(n, -1),
+                      demos.sample(n * n_demo).select(*LOSS_KEYS).reshape(n, -1)], dim=1)

@@ -39,6 +39,7 @@ LOG_FIELDS = ["env_steps", "updates", "episodes", "wall_s", "train_success", "tr
               "eval_return", "eval_length", "alpha", "loss_actor", "loss_qvalue", "env_steps_per_s", "updates_per_s"]
 
 
+UPDATE_CHUNK = 64  # updates whose batches are sampled in one call (~4 MB of batch at the default sizes)
 TRAINING_KEYS = ("seed", "device", "cabinets", "robot", "sim", "rl")  # what changes a training run
 
 
@@ -158,9 +159,16 @@ class Trainer:
                 ep_ret[i] = 0
                 self.counters["episodes"] += 1
 
-    def update(self) -> None:
-        batch = demos.mixed_batch(self.buffer, self.demos, self.cfg.rl.batch_size, self.cfg.rl.demo_ratio)
-        batch = batch.to(self.device)
+    def update(self, n: int = 1) -> None:
+        """n gradient updates, their batches drawn in chunks of up to UPDATE_CHUNK at once."""
+        while n > 0:
+            k = min(n, UPDATE_CHUNK)
+            batches = demos.mixed_batch(self.buffer, self.demos, self.cfg.rl.batch_size, self.cfg.rl.demo_ratio, k)
+            for batch in batches.to(self.device).unbind(0):
+                self._step(batch)
+            n -= k
+
+    def _step(self, batch) -> None:
         out = self.loss(batch)
         # One backward over the three losses (SACLoss detaches what each must not move), then step them all.
         (out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"]).backward()
@@ -214,8 +222,7 @@ class Trainer:
                     self.buffer.extend(flat.cpu())
                     prev = c["env_steps"]
                     c["env_steps"] += flat.numel()
-                    for _ in range(updates_due(cfg, c["env_steps"], c.get("demo_steps", 0)) - c["updates"]):
-                        self.update()
+                    self.update(updates_due(cfg, c["env_steps"], c.get("demo_steps", 0)) - c["updates"])
                     collector.update_policy_weights_()
                     elapsed = time.time() - t0
                     c["wall_s"] = wall0 + elapsed
