@@ -109,3 +109,18 @@ def test_the_handle_ensemble_sees_the_nearest_points_and_overrides_the_dynamic_h
     assert seen == [(1, 16, 9)]  # the crop, not the whole cloud
     assert torch.equal(out["handle_pose"], handle.predict(pts)[0])
     assert torch.equal(out["link_pose"], dynamic.predict(pts)[0][:, :7])
+
+
+def test_folding_batchnorm_keeps_the_eval_function():
+    torch.manual_seed(0)
+    ens = Ensemble(2, 7, (8, 16), (16,))
+    for m in ens.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.uniform_(-1, 1)
+            m.running_var.uniform_(0.5, 2)
+    pts = torch.rand(3, 1200, 9)
+    before = ens.predict(pts)[0]
+    for m in ens.members:
+        m.fold_batchnorm()
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in ens.modules())
+    assert torch.allclose(ens.predict(pts)[0], before, atol=1e-5)

@@ -45,6 +45,11 @@ def predict_fields(ensembles: dict, groups: tuple[str, ...], x: torch.Tensor) ->
 
 class StateEstimator:
     def __init__(self, ensembles: dict):
+        """Takes the ensembles for inference: they are put in eval mode with BatchNorm folded (in place)."""
+        for ens in ensembles.values():
+            ens.eval()
+            for m in ens.members:
+                m.fold_batchnorm()
         self.ensembles = ensembles
         self.slices = LAYOUT.slices
         self.last: dict[str, torch.Tensor] | None = None

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 IN_CHANNELS = 9
 HANDLE, DRAWER, ROBOT = 6, 7, 8  # mask channels
@@ -59,6 +60,19 @@ class PointNet(nn.Module):
             hl += [nn.Linear(d, w), nn.ReLU()]
             d = w
         self.head = nn.Sequential(*hl, nn.Linear(d, out_dim))
+
+    def fold_batchnorm(self) -> None:
+        """Inference only: every Conv1d + BatchNorm1d pair becomes one Conv1d computing the same eval-mode function
+        (one op less per layer: ~0.1 ms of a ~1 ms member on CPU; BENCHMARKS.md)."""
+        mods, out, i = list(self.point_mlp), [], 0
+        while i < len(mods):
+            if isinstance(mods[i], nn.Conv1d) and i + 1 < len(mods) and isinstance(mods[i + 1], nn.BatchNorm1d):
+                out.append(fuse_conv_bn_eval(mods[i], mods[i + 1]))
+                i += 2
+            else:
+                out.append(mods[i])
+                i += 1
+        self.point_mlp = nn.Sequential(*out)
 
     def forward(self, pts: torch.Tensor) -> torch.Tensor:
         """pts [b, n, 9] -> [b, out_dim]"""
