@@ -16,6 +16,7 @@ import torch
 from decoup import config, threads
 from decoup.sim import catalog
 from decoup.sim.env import make_env
+from decoup.stages.collect import episode_reset
 
 
 def main() -> None:
@@ -31,7 +32,8 @@ def main() -> None:
     env = make_env(cfg, agent="mobile_panda", obs_mode="state", cabinets=specs)
     for e in range(a.episodes):
         acts = d["action"][d["episode"] == e]
-        env.reset(seed=cfg.seed * 1_000_003 + e, options=dict(reconfigure=True, cabinet_index=e % len(specs)))
+        seed, options = episode_reset(cfg, e, len(specs))
+        env.reset(seed=seed, options=options)
         success, t = False, -1
         for t, act in enumerate(acts):
             _, _, term, trunc, info = env.step(act[None])

@@ -16,7 +16,7 @@ import time
 import torch
 
 from decoup.sim.state import DYNAMIC
-from decoup.stages.train_vision import _slices
+from decoup.vision.estimator import field_slices
 from decoup.vision.pointnet import HANDLE, PointNet, anchor
 
 
@@ -27,7 +27,7 @@ def crops(path: str, k: int):
     idx = (pts[..., :3] - a[:, None]).norm(dim=-1).topk(k, dim=1, largest=False).indices
     x = torch.gather(pts, 1, idx[..., None].expand(-1, -1, pts.shape[-1])).clone()
     x[..., :3] -= a[:, None]
-    y = d["dynamic"][:, _slices(DYNAMIC)["handle_pose"]][:, :3] - a
+    y = d["dynamic"][:, field_slices(DYNAMIC)["handle_pose"]][:, :3] - a
     return x, y, pts[..., HANDLE].sum(1) > 0
 
 

@@ -67,6 +67,11 @@ def run_key(cfg) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
 
 
+def episode_reset(cfg, e: int, n_cabinets: int) -> tuple[int, dict]:
+    """Episode e's reset seed and options (its cabinet), as collect runs it."""
+    return cfg.seed * 1_000_003 + e, dict(reconfigure=True, cabinet_index=e % n_cabinets)
+
+
 def shard_plan(cfg) -> list[list[int]]:
     n, per = cfg.collect.episodes, cfg.collect.episodes_per_shard
     return [list(range(s, min(s + per, n))) for s in range(0, n, per)]
@@ -105,10 +110,10 @@ class ShardMaker:
         demos = cfg.collect.demos
         with ShardWriter(path, LAYOUT, STATE_FIELDS, robot_layout=ROBOT_LAYOUT if demos else None) as w:
             for e in episodes:
-                seed = cfg.seed * 1_000_003 + e
-                ci = e % len(self.specs)
+                seed, options = episode_reset(cfg, e, len(self.specs))
+                ci = options["cabinet_index"]
                 self.driver.gen.manual_seed(seed)
-                obs, _ = self.tracker.reset(seed, dict(reconfigure=True, cabinet_index=ci))
+                obs, _ = self.tracker.reset(seed, options)
                 frames, success = 0, False
                 for t in range(cfg.collect.max_steps):
                     seen = self._seen(obs) if demos else None  # (o_t, a_t, r_t): the frame before the step

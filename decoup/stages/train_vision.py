@@ -25,7 +25,7 @@ from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.progress import progress
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
-from decoup.vision.estimator import DYNAMIC_GROUPS, SIZES, predict_fields
+from decoup.vision.estimator import SIZES, field_slices, predict_fields
 from decoup.vision.pointnet import HANDLE, Ensemble, anchor, nearest
 
 KIND = "vision"
@@ -62,17 +62,9 @@ def load_frames(store: ArtifactStore, ref: str) -> dict:
     return data | {"dataset": art.id}
 
 
-def _slices(fields) -> dict[str, slice]:
-    out, i = {}, 0
-    for f in fields:
-        out[f] = slice(i, i + SIZES[f])
-        i += SIZES[f]
-    return out
-
-
 def positions(fields) -> tuple[int, ...]:
     """Start indices of the xyz part of every pose field (position, quaternion) in a target vector."""
-    s = _slices(fields)
+    s = field_slices(fields)
     return tuple(s[f].start for f in fields if f.endswith("_pose"))
 
 
@@ -135,7 +127,7 @@ def _quat_angle_deg(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
 
 
 def dynamic_errors(pred: torch.Tensor, true: torch.Tensor) -> dict:
-    s = _slices(DYNAMIC)
+    s = field_slices(DYNAMIC)
     hp, op = s["handle_pose"], s["opening"]
     pos = (pred[:, hp][:, :3] - true[:, hp][:, :3]).norm(dim=1) * 100
     ang = _quat_angle_deg(pred[:, hp][:, 3:], true[:, hp][:, 3:])
@@ -147,18 +139,19 @@ def dynamic_errors(pred: torch.Tensor, true: torch.Tensor) -> dict:
 def held_out_metrics(ensembles: dict, hx: torch.Tensor, hy: torch.Tensor) -> dict:
     """Errors of the dynamic estimate (the dynamic ensemble, its handle pose replaced by the handle ensemble's)
     on held-out clouds hx against their world-frame dynamic state hy."""
-    def dynamic_vectors(groups):  # (mean, spread, members), each over DYNAMIC's layout
-        est = predict_fields(ensembles, groups, hx)
+    def vectors(est):  # (mean, spread, members), each over DYNAMIC's layout
         return tuple(torch.cat([est[f][i] for f in DYNAMIC], -1) for i in range(3))
 
-    mean, spread, members = dynamic_vectors(DYNAMIC_GROUPS)
+    alone = predict_fields(ensembles, ("dynamic",), hx)
+    # As StateEstimator combines them (DYNAMIC_GROUPS): the handle ensemble's fields override the dynamic one's.
+    mean, spread, members = vectors(alone | predict_fields(ensembles, ("handle",), hx))
     out = dict(ensemble=dynamic_errors(mean, hy))
     if "handle" in ensembles:
-        out["dynamic_ensemble_alone"] = dynamic_errors(dynamic_vectors(("dynamic",))[0], hy)
+        out["dynamic_ensemble_alone"] = dynamic_errors(vectors(alone)[0], hy)
     # What the networks add over their anchor alone (the handle points' centroid) where the handle is seen.
     seen = hx[..., HANDLE].sum(1) > 0
     out["held_out_frames_with_handle_points"] = float(seen.float().mean())
-    hp = _slices(DYNAMIC)["handle_pose"]
+    hp = field_slices(DYNAMIC)["handle_pose"]
     if seen.any():
         base = (anchor(hx[seen]) - hy[seen][:, hp][:, :3]).norm(dim=1) * 100
         pos = dynamic_errors(mean[seen], hy[seen])["handle_pos_err_cm_median"]
@@ -189,7 +182,7 @@ def run(cfg) -> int:
     anchors = anchor(x)
     x[..., :3] -= anchors[:, None]  # in place: the dataset can be large
     targets = {f: data[k][:, sl] for k, fields in (("static", STATIC), ("dynamic", DYNAMIC))
-               for f, sl in _slices(fields).items()}
+               for f, sl in field_slices(fields).items()}
     plan = groups(cfg.vision)
     ensembles, curves = {}, []
     with progress("epochs") as bar:

@@ -20,6 +20,15 @@ DYNAMIC_GROUPS = ("dynamic", "handle")  # a later ensemble overrides the fields 
 SIZES = dict(LAYOUT.fields)
 
 
+def field_slices(fields) -> dict[str, slice]:
+    """Where each named state field sits in a vector that concatenates `fields` in order."""
+    out, i = {}, 0
+    for f in fields:
+        out[f] = slice(i, i + SIZES[f])
+        i += SIZES[f]
+    return out
+
+
 def cloud_tensor(pointcloud: dict) -> torch.Tensor:
     """ManiSkill obs["pointcloud"] (after our sampling) -> the ensembles' input [b, n, 9]: xyz, rgb, masks."""
     return torch.cat([pointcloud["xyz"], pointcloud["rgb"], pointcloud["mask"].float()], dim=-1).float()
@@ -35,11 +44,8 @@ def predict_fields(ensembles: dict, groups: tuple[str, ...], x: torch.Tensor) ->
             continue
         ens = ensembles[name]
         mean, spread, members = ens.predict(x)
-        i = 0
-        for f in ens.fields:
-            n = SIZES[f]
-            out[f] = (mean[:, i:i + n], spread[:, i:i + n], members[..., i:i + n])
-            i += n
+        for f, sl in field_slices(ens.fields).items():
+            out[f] = (mean[:, sl], spread[:, sl], members[..., sl])
     return out
 
 
