@@ -1,6 +1,6 @@
 """Vision speed on this CPU: PointNet ensemble inference per control step (one 1200-point cloud; the default
-networks, without the handle ensemble, and the earlier wider ones; the dynamic and handle ensembles each step, the
-static one once per episode) and MCAP read throughput (frames/s through decoup.viz.mcap_io.read_frames).
+networks (the global ensembles on every other point), on all 1200 points, without the handle ensemble, and the
+earlier wider ones; the dynamic and handle ensembles each step, the static one once per episode) and MCAP read throughput (frames/s through decoup.viz.mcap_io.read_frames).
 
     .venv/bin/python benchmarks/vision.py [--members 3] [--frames 400] [--repeat 200]
 
@@ -25,12 +25,12 @@ from decoup.vision.pointnet import Ensemble
 SIZES = dict(LAYOUT.fields)
 
 
-def inference_ms(members: int, width: tuple[int, ...], handle_points: int, repeat: int,
+def inference_ms(members: int, width: tuple[int, ...], handle_points: int, points: int, repeat: int,
                  threads: int) -> tuple[float, float]:
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    ensembles = {"static": Ensemble(members, sum(SIZES[f] for f in STATIC), width, fields=STATIC),
-                 "dynamic": Ensemble(members, sum(SIZES[f] for f in DYNAMIC), width, fields=DYNAMIC)}
+    ensembles = {"static": Ensemble(members, sum(SIZES[f] for f in STATIC), width, fields=STATIC, points=points),
+                 "dynamic": Ensemble(members, sum(SIZES[f] for f in DYNAMIC), width, fields=DYNAMIC, points=points)}
     if handle_points:
         ensembles["handle"] = Ensemble(members, 7, width, positions=(0,), fields=("handle_pose",), crop=handle_points)
     est = StateEstimator(ensembles)
@@ -71,13 +71,15 @@ def main() -> None:
     a = ap.parse_args()
     print("| ensembles | torch threads | ms/step p50 | ms/step p99 |")
     print("|---|---|---|---|")
-    default, crop = tuple(VisionConfig().width), VisionConfig().handle_points
-    for members, width, k in ((a.members, default, crop), (a.members, default, 0), (a.members, (64, 128, 256), 0),
-                              (5, default, crop)):
+    v = VisionConfig()
+    default, crop, pts = tuple(v.width), v.handle_points, v.train_points
+    for members, width, k, n in ((a.members, default, crop, pts), (a.members, default, crop, 0),
+                                 (a.members, default, 0, 0), (a.members, (64, 128, 256), 0, 0), (5, default, crop, pts)):
         for threads in (1, 2):
-            p50, p99 = inference_ms(members, width, k, a.repeat, threads)
+            p50, p99 = inference_ms(members, width, k, n, a.repeat, threads)
             handle = f", handle crop {k}" if k else ", no handle ensemble"
-            print(f"| {members} members, width {list(width)}{handle} | {threads} | {p50:.2f} | {p99:.2f} |")
+            seen = f", global ensembles on every k-th point ({n})" if n else ", global ensembles on all 1200 points"
+            print(f"| {members} members, width {list(width)}{handle}{seen} | {threads} | {p50:.2f} | {p99:.2f} |")
     fps, kib = mcap_read_fps(a.frames)
     print(f"\nMCAP read: {fps:.0f} frames/s ({kib:.0f} KiB per frame, {a.frames} frames, JSON + base64 points)")
 

@@ -110,6 +110,10 @@ class EvalConfig:
     state: str = "truth"  # truth: ground-truth object state | vision: s_o from the PointNet ensembles (ee-v, robot-v)
     policy: str = "latest"  # a policy artifact: run id, path or latest; or "oracle" (the scripted opener)
     vision: str = "latest"  # the vision artifact for state=vision
+    # state=vision: metres added to the estimated drawer travel. The travel is hidden while the drawer is closed
+    # (the ensemble guesses ~the training mean, 12 cm short on the deepest test drawer); erring long costs
+    # nothing (the joint limit stops the drawer), erring short makes the skill stop pulling early (BENCHMARKS.md).
+    travel_margin: float = 0.1
     il_policy: str = ""  # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
     workers: int = 1  # processes; episodes are seeded, so results do not depend on it
     record: int = 0  # record the first N episodes (seed eval.seeds[0]) as rerun .rrd + MCAP files
@@ -150,8 +154,9 @@ class VisionConfig:
     # Per-point layer widths. 128 rather than 256 last: ~25% less inference time (the per-step cost in the loop,
     # benchmarks/vision.py) at no measured loss of accuracy on the quick dataset (BENCHMARKS.md).
     width: list[int] = field(default_factory=lambda: [64, 128, 128])
-    # Points per training cloud: a fresh random subset of the 1200 for every batch (0 = all). Augments the few
-    # training episodes and cuts an epoch's cost; inference always sees all 1200 points.
+    # Points the static and dynamic ensembles see: a fresh random subset of the 1200 for every training batch
+    # (augments the few training episodes), every k-th point at inference (half the per-step cost of all 1200 at
+    # the same error: BENCHMARKS.md). 0 = all. The handle ensemble sees its crop of the full cloud.
     train_points: int = 600
     # Beyond the paper: a third ensemble sees only the cloud's N points nearest its anchor and predicts the handle
     # pose, replacing the dynamic ensemble's. The global network memorizes the training handles (2.3 cm on test
@@ -328,6 +333,9 @@ def validate(cfg: DictConfig) -> None:
     if cfg.vision.handle_points < 0:
         raise UserError(f"bad value for 'vision.handle_points': {cfg.vision.handle_points}",
                         "use a number of points for the handle ensemble's crop, or 0 for none")
+    if cfg.eval.travel_margin < 0:
+        raise UserError(f"bad value for 'eval.travel_margin': {cfg.eval.travel_margin}",
+                        "use a margin in metres >= 0 (0 = the estimate as it is)")
     if cfg.vision.train_points < 0:
         raise UserError(f"bad value for 'vision.train_points': {cfg.vision.train_points}",
                         "use a number of points per training cloud, or 0 for all")

@@ -1,5 +1,6 @@
 """The SAC networks' relative features and the vision estimator that feeds s_o to the policy (no simulator)."""
 
+import pytest
 import torch
 
 from decoup.rl.features import SCALE, RelativeFeatures
@@ -87,6 +88,7 @@ def test_positions_are_predicted_relative_to_the_handle_points():
 
 
 def test_the_handle_ensemble_sees_the_nearest_points_and_overrides_the_dynamic_handle_pose():
+    """...and the global ensembles see every other point of the cloud (points=600)."""
     from decoup.vision.pointnet import anchor, nearest
 
     torch.manual_seed(0)
@@ -98,15 +100,17 @@ def test_the_handle_ensemble_sees_the_nearest_points_and_overrides_the_dynamic_h
     crop = nearest(x, 16)
     far = x[0, :, :3].norm(dim=-1).sort().values
     assert crop.shape == (1, 16, 9) and torch.allclose(crop[0, :, :3].norm(dim=-1).max(), far[15])
-    dynamic = Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8,), (8,), fields=DYNAMIC)
-    handle = Ensemble(2, 7, (8,), (8,), positions=(0,), fields=("handle_pose",), crop=16)
-    seen = []
+    dynamic = Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8,), (8,), fields=DYNAMIC, points=600)
+    handle = Ensemble(2, 7, (8,), (8,), positions=(0,), fields=("handle_pose",), crop=16, points=600)
+    seen, seen_dynamic = [], []
     handle.members[0].register_forward_pre_hook(lambda _, args: seen.append(args[0].shape))
+    dynamic.members[0].register_forward_pre_hook(lambda _, args: seen_dynamic.append(args[0].clone()))
     est = StateEstimator({"static": Ensemble(2, sum(SIZES[f] for f in STATIC), (8,), (8,), fields=STATIC),
                           "dynamic": dynamic, "handle": handle})
     cloud = dict(xyz=pts[..., :3], rgb=pts[..., 3:6], mask=pts[..., 6:] > 0)
     out = est.observe(cloud)
     assert seen == [(1, 16, 9)]  # the crop, not the whole cloud
+    assert len(seen_dynamic) == 1 and torch.equal(seen_dynamic[0], x[:, ::2])  # anchored, every other point
     assert torch.equal(out["handle_pose"], handle.predict(pts)[0])
     assert torch.equal(out["link_pose"], dynamic.predict(pts)[0][:, :7])
 
@@ -124,3 +128,73 @@ def test_folding_batchnorm_keeps_the_eval_function():
         m.fold_batchnorm()
     assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in ens.modules())
     assert torch.allclose(ens.predict(pts)[0], before, atol=1e-5)
+
+
+def test_open_poses_are_derived_from_the_current_ones_along_the_opening_direction():
+    from decoup.vision.estimator import derive_open_poses
+
+    q = torch.tensor([[0.7071068, 0.0, 0.0, 0.7071068]])  # link turned 90 degrees about z: its -x is world -y
+    est = dict(link_pose=torch.cat([torch.tensor([[1.0, 2.0, 0.5]]), q], 1),
+               handle_pose=torch.cat([torch.tensor([[1.1, 2.0, 0.6]]), q], 1),
+               travel=torch.tensor([[0.30]]), opening=torch.tensor([[0.10]]))
+    out = derive_open_poses(est, torch.tensor([-1.0, 0.0, 0.0]))
+    assert torch.allclose(out["handle_open_pose"][0, :3], torch.tensor([1.1, 1.8, 0.6]), atol=1e-5)
+    assert torch.allclose(out["link_open_pose"][0, :3], torch.tensor([1.0, 1.8, 0.5]), atol=1e-5)
+    assert torch.equal(out["handle_open_pose"][:, 3:], q)
+    # Past the estimated travel, the drawer is taken as fully open where it is (no travel left, never negative).
+    est["opening"] = torch.tensor([[0.35]])
+    assert torch.allclose(derive_open_poses(est, torch.tensor([-1.0, 0.0, 0.0]))["handle_open_pose"][0, :3],
+                          torch.tensor([1.1, 2.0, 0.6]))
+
+
+def test_the_opening_direction_is_recorded_only_when_the_training_drawers_agree_on_one():
+    from decoup.stages.train_vision import open_axis
+    from decoup.vision.estimator import field_slices
+
+    ss, sd = field_slices(STATIC), field_slices(DYNAMIC)
+    n = 6
+    static, dynamic = torch.zeros(n, sum(SIZES[f] for f in STATIC)), torch.zeros(n, sum(SIZES[f] for f in DYNAMIC))
+    dynamic[:, sd["link_pose"].start + 3] = 1.0  # identity orientation
+    dynamic[:, sd["handle_pose"]][:, :3] = torch.rand(n, 3)
+    static[:, ss["travel"]] = 0.3
+    dynamic[:, sd["opening"]] = torch.linspace(0, 0.25, n)[:, None]
+    hp, hop = sd["handle_pose"].start, ss["handle_open_pose"].start
+    static[:, hop:hop + 3] = dynamic[:, hp:hp + 3] + (0.3 - dynamic[:, sd["opening"]]) * torch.tensor([0.0, 1.0, 0.0])
+    assert open_axis(static, dynamic) == pytest.approx([0.0, 1.0, 0.0])
+    static[0, hop:hop + 3] = dynamic[0, hp:hp + 3] + 0.3 * torch.tensor([1.0, 0.0, 0.0])  # one drawer opens another way
+    assert open_axis(static, dynamic) is None
+
+
+def test_the_handle_estimate_fuses_the_clouds_that_show_it_and_carries_through_those_that_do_not():
+    from decoup.vision.estimator import cloud_tensor, opening_direction
+
+    torch.manual_seed(0)
+    ensembles = {"static": Ensemble(2, sum(SIZES[f] for f in STATIC), (8,), (8,), fields=STATIC),
+                 "dynamic": Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8,), (8,), fields=DYNAMIC),
+                 "handle": Ensemble(2, 7, (8,), (8,), positions=(0,), fields=("handle_pose",), crop=16)}
+    est = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0])
+
+    def cloud(handle_points: int) -> dict:
+        pts = torch.rand(1, 1200, 9)
+        pts[..., 6:] = 0
+        pts[0, :handle_points, 6] = 1
+        return dict(xyz=pts[..., :3], rgb=pts[..., 3:6], mask=pts[..., 6:] > 0)
+
+    def closed(out, raw_handle):  # where that look puts the handle of the closed drawer
+        return raw_handle[:, :3] - out["opening"] * opening_direction(out["link_pose"], est.open_axis)
+
+    def raw(c):  # the handle ensemble's own estimate for a cloud
+        return ensembles["handle"].predict(cloud_tensor(c))[0]
+
+    c1, c2, c3 = cloud(8), cloud(0), cloud(8)
+    first = est.observe(c1)
+    assert torch.allclose(first["handle_pose"], raw(c1), atol=1e-6)  # one look: the network's estimate
+    hidden = est.observe(c2)  # no look: the first one, moved out by the opening now
+    expect = closed(first, raw(c1)) + hidden["opening"] * opening_direction(hidden["link_pose"], est.open_axis)
+    assert torch.allclose(hidden["handle_pose"][:, :3], expect, atol=1e-6)
+    third = est.observe(c3)  # a second look: the mean of the two
+    mean = (closed(first, raw(c1)) + closed(third, raw(c3))) / 2
+    expect = mean + third["opening"] * opening_direction(third["link_pose"], est.open_axis)
+    assert torch.allclose(third["handle_pose"][:, :3], expect, atol=1e-6)
+    est.reset()
+    assert torch.allclose(est.observe(c2)["handle_pose"], raw(c2), atol=1e-6)  # nothing seen yet: the network's

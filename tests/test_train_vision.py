@@ -30,7 +30,9 @@ def test_smoke_vision_artifact_predicts_the_declared_layout(tmp_path):
     assert "handle_pos_err_cm_median" in metrics["dynamic_ensemble_alone"]
     sizes = dict(LAYOUT.fields)
     ens = train_vision.load(store)
-    assert ens["handle"].crop == 128
+    assert ens["handle"].crop == 128 and ens["dynamic"].points == 600 and ens["handle"].points == 0
+    assert art.manifest["open_axis"] == pytest.approx([-1.0, 0.0, 0.0], abs=1e-4)  # procedural drawers open along -x
+    assert train_vision.estimator(store).open_axis.tolist() == pytest.approx([-1.0, 0.0, 0.0], abs=1e-4)
     pts = torch.rand(3, 1200, 9)
     mean, spread, members = ens["dynamic"].predict(pts)
     assert mean.shape == (3, sum(sizes[f] for f in DYNAMIC)) and members.shape[0] == 2

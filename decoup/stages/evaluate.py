@@ -154,9 +154,8 @@ class Evaluator:
         self.estimator = None
         if vision:
             from decoup.stages import train_vision
-            from decoup.vision.estimator import StateEstimator
 
-            self.estimator = StateEstimator(train_vision.load(store, cfg.eval.vision))
+            self.estimator = train_vision.estimator(store, cfg.eval.vision, cfg.eval.travel_margin)
             driver = VisionDriver(driver, self.estimator)
         self.driver = driver
         if cfg.eval.agent == "robot" and agent != "mobile_panda":

@@ -26,7 +26,7 @@ from decoup.artifacts import ArtifactStore
 from decoup.progress import progress
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
 from decoup.vision.estimator import SIZES, field_slices, predict_fields
-from decoup.vision.pointnet import HANDLE, Ensemble, anchor, nearest
+from decoup.vision.pointnet import HANDLE, Ensemble, anchor, nearest, strided
 
 KIND = "vision"
 SCHEMA_VERSION = 3  # 2: clouds anchored, positions predicted relative to the anchor; 3: ensembles name their
@@ -74,10 +74,29 @@ def groups(v) -> list[tuple[str, tuple[str, ...], int]]:
     return out + ([("handle", ("handle_pose",), v.handle_points)] if v.handle_points else [])
 
 
+def open_axis(static: torch.Tensor, dynamic: torch.Tensor, tol: float = 1e-2) -> list[float] | None:
+    """The direction in which the drawers open, in their link frame, when every training frame agrees on one
+    (the procedural catalog: -x); None otherwise (the estimator then keeps the static ensemble's open poses)."""
+    from mani_skill.utils.geometry.rotation_conversions import quaternion_apply, quaternion_invert
+
+    ss, sd = field_slices(STATIC), field_slices(DYNAMIC)
+    rem = static[:, ss["travel"]] - dynamic[:, sd["opening"]]
+    moving = rem[:, 0] > 0.02  # frames with some travel left, where the direction is well defined
+    if not moving.any():
+        return None
+    world = (static[moving, ss["handle_open_pose"]][:, :3] - dynamic[moving, sd["handle_pose"]][:, :3]) / rem[moving]
+    q = dynamic[moving, sd["link_pose"]][:, 3:]
+    local = quaternion_apply(quaternion_invert(q / q.norm(dim=1, keepdim=True)), world)
+    axis = local.mean(0) / local.mean(0).norm()
+    return [round(float(v), 6) for v in axis] if float((local - axis).norm(dim=1).max()) < tol else None
+
+
 def train_ensemble(cfg, x, anchors, y, fields, crop, tr_idx, va_idx, name, seed, bar, task) -> tuple[Ensemble, list]:
     """x: anchored clouds (cropped to `crop` points already), anchors [N, 3]; y: world-frame targets of `fields`."""
     v = cfg.vision
-    ens = Ensemble(v.members, y.shape[1], tuple(v.width), positions=positions(fields), fields=fields, crop=crop)
+    ens = Ensemble(v.members, y.shape[1], tuple(v.width), positions=positions(fields), fields=fields, crop=crop,
+                   points=v.train_points)
+    xv = strided(x[va_idx], ens.points)  # validated on what it sees at inference
     y = ens.relative(y, anchors)
     ens.mean.copy_(y[tr_idx].mean(0))
     ens.std.copy_(y[tr_idx].std(0).clamp(min=1e-3))
@@ -96,8 +115,8 @@ def train_ensemble(cfg, x, anchors, y, fields, crop, tr_idx, va_idx, name, seed,
                 if len(b) < 2:
                     continue
                 xb = x[b]
-                if 0 < v.train_points < xb.shape[1]:
-                    xb = xb[:, torch.randperm(xb.shape[1], generator=gen)[:v.train_points]]
+                if 0 < ens.points < xb.shape[1]:
+                    xb = xb[:, torch.randperm(xb.shape[1], generator=gen)[:ens.points]]
                 loss = ((net(xb) - yn[b]) ** 2).mean()
                 opt.zero_grad()
                 loss.backward()
@@ -105,7 +124,7 @@ def train_ensemble(cfg, x, anchors, y, fields, crop, tr_idx, va_idx, name, seed,
                 losses.append(float(loss.detach()))
             net.eval()
             with torch.no_grad():
-                val = float(((net(x[va_idx]) - yn[va_idx]) ** 2).mean()) if len(va_idx) else float("nan")
+                val = float(((net(xv) - yn[va_idx]) ** 2).mean()) if len(va_idx) else float("nan")
             curves.append(dict(ensemble=name, member=m, epoch=epoch, train=float(np.mean(losses)), val=val))
             bar.update(task, advance=1, status=f"{name} #{m} val {val:.3f}")
             if val < best - 1e-4:
@@ -192,13 +211,14 @@ def run(cfg) -> int:
             ensembles[name], c = train_ensemble(cfg, nearest(x, crop), anchors, y, fields, crop, tr_idx, va_idx,
                                                 name, 500 * i, bar, task)
             curves += c
+    axis = open_axis(data["static"][tr_idx], data["dynamic"][tr_idx])
     metrics = dict(frames=len(x), train_frames=len(tr_idx), held_out=held_name, held_out_frames=len(hx))
     if len(hx):
         metrics |= held_out_metrics(ensembles, hx, hy)
     parents = {"dataset": data["dataset"]}
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
         for name, ens in ensembles.items():
-            torch.save(dict(state_dict=ens.state_dict(), fields=list(ens.fields), crop=ens.crop,
+            torch.save(dict(state_dict=ens.state_dict(), fields=list(ens.fields), crop=ens.crop, points=ens.points,
                             members=cfg.vision.members, width=list(cfg.vision.width),
                             out_dim=sum(SIZES[f] for f in ens.fields), positions=list(ens.positions)),
                        w.dir / f"{name}.pt")
@@ -206,7 +226,7 @@ def run(cfg) -> int:
         loss_curves(curves, w.dir / "loss_curves.png")
         w.metrics.update({k: v for k, v in metrics.items() if k != "members"})
         w.extra.update(state_layout=LAYOUT.version, static_fields=list(STATIC), dynamic_fields=list(DYNAMIC),
-                       ensembles={name: list(ens.fields) for name, ens in ensembles.items()})
+                       ensembles={name: list(ens.fields) for name, ens in ensembles.items()}, open_axis=axis)
     e = metrics.get("ensemble", {})
     Console().print(f"vision: {store.root / KIND / w.run_id}  (held-out: {held_name}, handle position error "
                     f"median {e.get('handle_pos_err_cm_median', float('nan')):.2f} cm, opening "
@@ -216,12 +236,23 @@ def run(cfg) -> int:
 
 def load(store: ArtifactStore, ref: str = "latest", layout: str = LAYOUT.version) -> dict[str, Ensemble]:
     """The ensembles of a vision artifact by name; refused when it predicts another state layout."""
-    art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION, expect={"state_layout": layout})
+    return _load(store.resolve(KIND, ref, schema_version=SCHEMA_VERSION, expect={"state_layout": layout}))
+
+
+def estimator(store: ArtifactStore, ref: str = "latest", travel_margin: float = 0.0):
+    """A StateEstimator for a vision artifact (its ensembles, and the opening direction it recorded)."""
+    from decoup.vision.estimator import StateEstimator
+
+    art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION, expect={"state_layout": LAYOUT.version})
+    return StateEstimator(_load(art), open_axis=art.manifest.get("open_axis"), travel_margin=travel_margin)
+
+
+def _load(art) -> dict[str, Ensemble]:
     out = {}
     for name in art.manifest["ensembles"]:
         blob = torch.load(art.file(f"{name}.pt"), weights_only=False)
         ens = Ensemble(blob["members"], blob["out_dim"], tuple(blob["width"]), positions=tuple(blob["positions"]),
-                       fields=tuple(blob["fields"]), crop=blob["crop"])
+                       fields=tuple(blob["fields"]), crop=blob["crop"], points=blob.get("points", 0))
         ens.load_state_dict(blob["state_dict"])
         out[name] = ens
     return out

@@ -4,7 +4,15 @@ the policy's state (the paper's ee-v / robot-v). The agent's own part, s_ee, sta
 The static ensemble (cabinet pose, fully-open poses, travel) runs on the first cloud of an episode, and again on
 later ones only until a cloud shows handle points (its anchor is then the handle, not the drawer): those
 quantities do not change within an episode, and it halves the per-step cost. The dynamic ensembles run every
-step: the dynamic one, then the handle one (if the artifact has it), whose handle pose replaces the dynamic one's."""
+step: the dynamic one, then the handle one (if the artifact has it), whose handle pose replaces the dynamic one's.
+
+Beyond the paper, the fully-open poses are not taken from the static ensemble when the training data shows the
+drawers opening along one fixed direction of their link frame (`open_axis`, recorded by train-vision): they are
+the current handle and link estimates moved by the remaining travel (travel - opening) along that direction.
+Regressed from the whole cloud they erred by ~6 cm and cost robot-v ~40% of its success; the handle crop is
+accurate to ~1 cm where the cloud shows handle points (benchmarks/vision_field_ablation.py, BENCHMARKS.md). With
+the same direction, the handle's estimate fuses every cloud that shows it and carries through the ones that do
+not (`_track_handle`)."""
 
 from __future__ import annotations
 
@@ -49,24 +57,63 @@ def predict_fields(ensembles: dict, groups: tuple[str, ...], x: torch.Tensor) ->
     return out
 
 
+def opening_direction(link_pose: torch.Tensor, open_axis: torch.Tensor) -> torch.Tensor:
+    """World direction [b, 3] in which the drawer opens, from its link pose [b, 7] and `open_axis` (link frame)."""
+    from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
+
+    q = link_pose[:, 3:]
+    return quaternion_apply(q / q.norm(dim=1, keepdim=True), open_axis.expand(len(q), 3))
+
+
+def derive_open_poses(est: dict[str, torch.Tensor], open_axis: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The fully-open handle and link poses from the current ones: moved by the remaining travel along the
+    drawer's opening direction `open_axis` [3] (drawer link frame), orientations unchanged (a prismatic joint)."""
+    to_open = (est["travel"] - est["opening"]).clamp(min=0) * opening_direction(est["link_pose"], open_axis)
+    out = dict(est)
+    for open_f, now_f in (("handle_open_pose", "handle_pose"), ("link_open_pose", "link_pose")):
+        out[open_f] = torch.cat([est[now_f][:, :3] + to_open, est[now_f][:, 3:]], 1)
+    return out
+
+
 class StateEstimator:
-    def __init__(self, ensembles: dict):
-        """Takes the ensembles for inference: they are put in eval mode with BatchNorm folded (in place)."""
+    def __init__(self, ensembles: dict, open_axis=None, travel_margin: float = 0.0):
+        """Takes the ensembles for inference: they are put in eval mode with BatchNorm folded (in place).
+        `open_axis`: the drawers' opening direction in their link frame (None: the static ensemble's open poses).
+        `travel_margin` (m) is added to the travel estimate: erring long costs nothing (the joint limit stops the
+        drawer), erring short makes the skill stop pulling early."""
         for ens in ensembles.values():
             ens.eval()
             for m in ens.members:
                 m.fold_batchnorm()
         self.ensembles = ensembles
+        self.open_axis = None if open_axis is None else torch.as_tensor(open_axis, dtype=torch.float32)
+        self.travel_margin = float(travel_margin)
         self.slices = LAYOUT.slices
         self.last: dict[str, torch.Tensor] | None = None
         self.static_est: dict[str, torch.Tensor] | None = None
         self.static_saw_handle = False
+        self.handle_ref: tuple[torch.Tensor, torch.Tensor] | None = None  # sum of looks, count
         self.infer_s: list[float] = []
 
     def reset(self) -> None:
         """A new episode: the next cloud estimates the static state again."""
-        self.last = self.static_est = None
+        self.last = self.static_est = self.handle_ref = None
         self.static_saw_handle = False
+
+    def _track_handle(self, est: dict[str, torch.Tensor], seen: torch.Tensor) -> None:
+        """The handle moves only with the drawer, along its axis, so where the handle was when the drawer was
+        closed (position - opening x direction) is one constant per episode: each cloud that shows handle points
+        gives one noisy look at it, and the handle estimate is their running mean moved out by the current
+        opening. A cloud with no handle point (the hand hides it, or the view misses it: ~6 cm off, against ~1 cm
+        where it is seen) adds nothing. Before the first look, the network's own estimate. seen: [b, 1]."""
+        axis = opening_direction(est["link_pose"], self.open_axis)
+        closed = est["handle_pose"][:, :3] - est["opening"] * axis
+        total, looks = self.handle_ref if self.handle_ref is not None else (torch.zeros_like(closed), seen.float() * 0)
+        total, looks = total + closed * seen, looks + seen.float()
+        self.handle_ref = (total, looks)
+        tracked = total / looks.clamp(min=1) + est["opening"] * axis
+        est["handle_pose"] = torch.cat([torch.where(looks > 0, tracked, est["handle_pose"][:, :3]),
+                                        est["handle_pose"][:, 3:]], 1)
 
     def _means(self, groups, x) -> dict[str, torch.Tensor]:
         return {f: v[0] for f, v in predict_fields(self.ensembles, groups, x).items()}
@@ -77,11 +124,16 @@ class StateEstimator:
         t0 = time.perf_counter()
         x = cloud_tensor(pointcloud)
         first = self.static_est is None
-        handle_seen = bool((x[..., HANDLE] > 0).any(dim=1).all())
+        seen = (x[..., HANDLE] > 0).any(dim=1, keepdim=True)
+        handle_seen = bool(seen.all())
         if first or (handle_seen and not self.static_saw_handle):
             self.static_est = self._means(STATIC_GROUPS, x)
+            self.static_est["travel"] = self.static_est["travel"] + self.travel_margin
             self.static_saw_handle = handle_seen
         est = self.static_est | self._means(DYNAMIC_GROUPS, x)
+        if self.open_axis is not None:
+            self._track_handle(est, seen)
+            est = derive_open_poses(est, self.open_axis)
         if not first:  # the per-step cost (the dynamic ensembles alone)
             self.infer_s.append(time.perf_counter() - t0)
         self.last = est

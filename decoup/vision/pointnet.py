@@ -9,7 +9,9 @@ drawer's where the handle is not seen, or of all non-robot points) is the origin
 relative to it. The network then learns a small residual instead of world coordinates: on the quick dataset
 the handle error on test cabinets fell from 6.9 cm to ~2 cm (one member, same data; BENCHMARKS.md). An ensemble
 with `crop=k` sees only the k points nearest the anchor (the handle ensemble): local geometry, which generalizes
-to unseen handles better than the whole cabinet, which the network memorizes.
+to unseen handles better than the whole cabinet, which the network memorizes. The other (global) ensembles see
+`points` of the cloud's points: a random subset per training batch, every k-th point at inference (the cloud is
+sampled in random order within its mask tiers, so a stride keeps the tiers' shares), which halves their cost.
 """
 
 from __future__ import annotations
@@ -45,6 +47,13 @@ def nearest(x: torch.Tensor, k: int) -> torch.Tensor:
         return x
     idx = x[..., :3].norm(dim=-1).topk(k, dim=1, largest=False).indices
     return torch.gather(x, 1, idx[..., None].expand(-1, -1, x.shape[-1]))
+
+
+def strided(x: torch.Tensor, points: int) -> torch.Tensor:
+    """[b, n, 9] -> every k-th point, k = n // points, so that about `points` remain (0 or >= n: all)."""
+    if not 0 < points < x.shape[1]:
+        return x
+    return x[:, ::x.shape[1] // points]
 
 
 class PointNet(nn.Module):
@@ -84,18 +93,24 @@ class Ensemble(nn.Module):
     """M PointNets predicting the same normalized targets; `forward` takes an anchored (and cropped) cloud and
     returns [M, b, out]. `positions` are the start indices of the xyz triplets in the targets: those are predicted
     relative to the cloud's anchor (`relative` for training targets, added back in `predict`). `fields` names the
-    state-layout fields the targets concatenate; `crop` > 0: the members see the `crop` points nearest the anchor."""
+    state-layout fields the targets concatenate; `crop` > 0: the members see the `crop` points nearest the anchor;
+otherwise `points` > 0: they see every k-th point (`strided`)."""
 
     def __init__(self, members: int, out_dim: int, width=(64, 128, 256), head=(256, 128),
-                 positions: tuple[int, ...] = (), fields: tuple[str, ...] = (), crop: int = 0):
+                 positions: tuple[int, ...] = (), fields: tuple[str, ...] = (), crop: int = 0, points: int = 0):
         super().__init__()
         self.members = nn.ModuleList([PointNet(out_dim, width, head) for _ in range(members)])
         self.positions, self.fields, self.crop = tuple(positions), tuple(fields), int(crop)
+        self.points = 0 if self.crop else int(points)
         self.register_buffer("mean", torch.zeros(out_dim))
         self.register_buffer("std", torch.ones(out_dim))
 
     def forward(self, pts: torch.Tensor) -> torch.Tensor:
         return torch.stack([m(pts) for m in self.members])
+
+    def view(self, x: torch.Tensor) -> torch.Tensor:
+        """An anchored cloud -> the points the members see at inference."""
+        return nearest(x, self.crop) if self.crop else strided(x, self.points)
 
     def _shift(self, y: torch.Tensor, a: torch.Tensor, sign: float) -> torch.Tensor:
         """y [..., b, out] with `sign * a` [b, 3] added to every position triplet."""
@@ -114,5 +129,5 @@ class Ensemble(nn.Module):
         members [M, b, out])."""
         self.eval()
         x, a = centered(pts)
-        y = self._shift(self(nearest(x, self.crop)) * self.std + self.mean, a, 1.0)
+        y = self._shift(self(self.view(x)) * self.std + self.mean, a, 1.0)
         return y.mean(0), y.std(0) if y.shape[0] > 1 else torch.zeros_like(y[0]), y
