@@ -33,7 +33,7 @@ def inference_ms(members: int, width: tuple[int, ...], handle_points: int, point
                  "dynamic": Ensemble(members, sum(SIZES[f] for f in DYNAMIC), width, fields=DYNAMIC, points=points)}
     if handle_points:
         ensembles["handle"] = Ensemble(members, 7, width, positions=(0,), fields=("handle_pose",), crop=handle_points)
-    est = StateEstimator(ensembles)
+    est = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0])  # as train-vision records it: handle carried, open poses derived
     cloud = dict(xyz=torch.rand(1, 1200, 3), rgb=torch.rand(1, 1200, 3), mask=torch.rand(1, 1200, 3) > 0.7)
     for _ in range(10):
         est.observe(cloud)

@@ -96,6 +96,8 @@ def main() -> None:
             recs = pool.map(_job, jobs)
         print(f"| {cond} | {np.mean([r['success'] for r in recs]):.2f} | "
               f"{np.mean([r['opening'] for r in recs]):.2f} | {len(recs)} | {time.time() - t0:.0f} |", flush=True)
+        failed = [f"{r['cabinet']}: {r['opening']:.2f}" for r in recs if not r["success"]]
+        print(f"<!-- {cond} failures (cabinet: final opening / travel): {', '.join(failed) or 'none'} -->", flush=True)
 
 
 if __name__ == "__main__":

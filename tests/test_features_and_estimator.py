@@ -131,19 +131,20 @@ def test_folding_batchnorm_keeps_the_eval_function():
 
 
 def test_open_poses_are_derived_from_the_current_ones_along_the_opening_direction():
-    from decoup.vision.estimator import derive_open_poses
+    from decoup.vision.estimator import derive_open_poses, opening_direction
 
     q = torch.tensor([[0.7071068, 0.0, 0.0, 0.7071068]])  # link turned 90 degrees about z: its -x is world -y
     est = dict(link_pose=torch.cat([torch.tensor([[1.0, 2.0, 0.5]]), q], 1),
                handle_pose=torch.cat([torch.tensor([[1.1, 2.0, 0.6]]), q], 1),
                travel=torch.tensor([[0.30]]), opening=torch.tensor([[0.10]]))
-    out = derive_open_poses(est, torch.tensor([-1.0, 0.0, 0.0]))
+    axis = opening_direction(est["link_pose"], torch.tensor([-1.0, 0.0, 0.0]))
+    out = derive_open_poses(est, axis)
     assert torch.allclose(out["handle_open_pose"][0, :3], torch.tensor([1.1, 1.8, 0.6]), atol=1e-5)
     assert torch.allclose(out["link_open_pose"][0, :3], torch.tensor([1.0, 1.8, 0.5]), atol=1e-5)
     assert torch.equal(out["handle_open_pose"][:, 3:], q)
     # Past the estimated travel, the drawer is taken as fully open where it is (no travel left, never negative).
     est["opening"] = torch.tensor([[0.35]])
-    assert torch.allclose(derive_open_poses(est, torch.tensor([-1.0, 0.0, 0.0]))["handle_open_pose"][0, :3],
+    assert torch.allclose(derive_open_poses(est, axis)["handle_open_pose"][0, :3],
                           torch.tensor([1.1, 2.0, 0.6]))
 
 
@@ -165,7 +166,7 @@ def test_the_opening_direction_is_recorded_only_when_the_training_drawers_agree_
     assert open_axis(static, dynamic) is None
 
 
-def test_the_handle_estimate_fuses_the_clouds_that_show_it_and_carries_through_those_that_do_not():
+def test_the_handle_is_carried_with_the_drawer_through_clouds_that_show_none_of_its_points():
     from decoup.vision.estimator import cloud_tensor, opening_direction
 
     torch.manual_seed(0)
@@ -192,9 +193,24 @@ def test_the_handle_estimate_fuses_the_clouds_that_show_it_and_carries_through_t
     hidden = est.observe(c2)  # no look: the first one, moved out by the opening now
     expect = closed(first, raw(c1)) + hidden["opening"] * opening_direction(hidden["link_pose"], est.open_axis)
     assert torch.allclose(hidden["handle_pose"][:, :3], expect, atol=1e-6)
-    third = est.observe(c3)  # a second look: the mean of the two
-    mean = (closed(first, raw(c1)) + closed(third, raw(c3))) / 2
-    expect = mean + third["opening"] * opening_direction(third["link_pose"], est.open_axis)
-    assert torch.allclose(third["handle_pose"][:, :3], expect, atol=1e-6)
+    assert torch.allclose(est.observe(c3)["handle_pose"], raw(c3), atol=1e-6)  # seen again: the network's
     est.reset()
     assert torch.allclose(est.observe(c2)["handle_pose"], raw(c2), atol=1e-6)  # nothing seen yet: the network's
+
+
+def test_the_travel_margin_lengthens_the_travel_and_the_derived_open_poses():
+    torch.manual_seed(0)
+    pts = torch.rand(1, 1200, 9)
+    pts[..., 6:] = 0
+    pts[0, :8, 6] = 1
+    cloud = dict(xyz=pts[..., :3], rgb=pts[..., 3:6], mask=pts[..., 6:] > 0)
+    ensembles = {"static": Ensemble(2, sum(SIZES[f] for f in STATIC), (8,), (8,), fields=STATIC),
+                 "dynamic": Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8,), (8,), fields=DYNAMIC)}
+    ensembles["static"].mean[-1] = 1.0  # travel (the last static field): ~1 m, so some travel is left
+    plain = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0]).observe(cloud)
+    longer = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0], travel_margin=0.1).observe(cloud)
+    assert torch.allclose(longer["travel"], plain["travel"] + 0.1)
+    # The open poses move further out by the extra remaining travel (never negative).
+    left = lambda est: (est["travel"] - est["opening"]).clamp(min=0)[0, 0]  # noqa: E731
+    step = (longer["handle_open_pose"] - plain["handle_open_pose"])[0, :3].norm()
+    assert torch.isclose(step, left(longer) - left(plain), atol=1e-5) and float(left(longer)) > 0

@@ -11,8 +11,7 @@ drawers opening along one fixed direction of their link frame (`open_axis`, reco
 the current handle and link estimates moved by the remaining travel (travel - opening) along that direction.
 Regressed from the whole cloud they erred by ~6 cm and cost robot-v ~40% of its success; the handle crop is
 accurate to ~1 cm where the cloud shows handle points (benchmarks/vision_field_ablation.py, BENCHMARKS.md). With
-the same direction, the handle's estimate fuses every cloud that shows it and carries through the ones that do
-not (`_track_handle`)."""
+the same direction, the handle is carried through the clouds that show none of its points (`_track_handle`)."""
 
 from __future__ import annotations
 
@@ -65,10 +64,10 @@ def opening_direction(link_pose: torch.Tensor, open_axis: torch.Tensor) -> torch
     return quaternion_apply(q / q.norm(dim=1, keepdim=True), open_axis.expand(len(q), 3))
 
 
-def derive_open_poses(est: dict[str, torch.Tensor], open_axis: torch.Tensor) -> dict[str, torch.Tensor]:
+def derive_open_poses(est: dict[str, torch.Tensor], axis: torch.Tensor) -> dict[str, torch.Tensor]:
     """The fully-open handle and link poses from the current ones: moved by the remaining travel along the
-    drawer's opening direction `open_axis` [3] (drawer link frame), orientations unchanged (a prismatic joint)."""
-    to_open = (est["travel"] - est["opening"]).clamp(min=0) * opening_direction(est["link_pose"], open_axis)
+    drawer's opening direction `axis` [b, 3] (world frame), orientations unchanged (a prismatic joint)."""
+    to_open = (est["travel"] - est["opening"]).clamp(min=0) * axis
     out = dict(est)
     for open_f, now_f in (("handle_open_pose", "handle_pose"), ("link_open_pose", "link_pose")):
         out[open_f] = torch.cat([est[now_f][:, :3] + to_open, est[now_f][:, 3:]], 1)
@@ -92,7 +91,7 @@ class StateEstimator:
         self.last: dict[str, torch.Tensor] | None = None
         self.static_est: dict[str, torch.Tensor] | None = None
         self.static_saw_handle = False
-        self.handle_ref: tuple[torch.Tensor, torch.Tensor] | None = None  # sum of looks, count
+        self.handle_ref: tuple[torch.Tensor, torch.Tensor] | None = None  # last look, whether any
         self.infer_s: list[float] = []
 
     def reset(self) -> None:
@@ -100,19 +99,18 @@ class StateEstimator:
         self.last = self.static_est = self.handle_ref = None
         self.static_saw_handle = False
 
-    def _track_handle(self, est: dict[str, torch.Tensor], seen: torch.Tensor) -> None:
-        """The handle moves only with the drawer, along its axis, so where the handle was when the drawer was
-        closed (position - opening x direction) is one constant per episode: each cloud that shows handle points
-        gives one noisy look at it, and the handle estimate is their running mean moved out by the current
-        opening. A cloud with no handle point (the hand hides it, or the view misses it: ~6 cm off, against ~1 cm
-        where it is seen) adds nothing. Before the first look, the network's own estimate. seen: [b, 1]."""
-        axis = opening_direction(est["link_pose"], self.open_axis)
-        closed = est["handle_pose"][:, :3] - est["opening"] * axis
-        total, looks = self.handle_ref if self.handle_ref is not None else (torch.zeros_like(closed), seen.float() * 0)
-        total, looks = total + closed * seen, looks + seen.float()
-        self.handle_ref = (total, looks)
-        tracked = total / looks.clamp(min=1) + est["opening"] * axis
-        est["handle_pose"] = torch.cat([torch.where(looks > 0, tracked, est["handle_pose"][:, :3]),
+    def _track_handle(self, est: dict[str, torch.Tensor], seen: torch.Tensor, axis: torch.Tensor) -> None:
+        """The handle moves only with the drawer, along its axis. Where a cloud shows no handle point (the hand
+        hides it, or the view misses it) the network's handle estimate is ~6 cm off, against ~1 cm where it is
+        seen: the handle is then the last one seen, moved by the change in opening since. Before the first look,
+        the network's own estimate. seen: [b, 1]; axis: the opening direction [b, 3], world frame."""
+        closed = est["handle_pose"][:, :3] - est["opening"] * axis  # where this look puts the closed drawer's handle
+        if self.handle_ref is None:
+            self.handle_ref = (closed, seen)
+        last, have = self.handle_ref
+        last, have = torch.where(seen, closed, last), have | seen
+        self.handle_ref = (last, have)
+        est["handle_pose"] = torch.cat([torch.where(have, last + est["opening"] * axis, est["handle_pose"][:, :3]),
                                         est["handle_pose"][:, 3:]], 1)
 
     def _means(self, groups, x) -> dict[str, torch.Tensor]:
@@ -132,8 +130,9 @@ class StateEstimator:
             self.static_saw_handle = handle_seen
         est = self.static_est | self._means(DYNAMIC_GROUPS, x)
         if self.open_axis is not None:
-            self._track_handle(est, seen)
-            est = derive_open_poses(est, self.open_axis)
+            axis = opening_direction(est["link_pose"], self.open_axis)
+            self._track_handle(est, seen, axis)
+            est = derive_open_poses(est, axis)
         if not first:  # the per-step cost (the dynamic ensembles alone)
             self.infer_s.append(time.perf_counter() - t0)
         self.last = est
