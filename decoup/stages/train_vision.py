@@ -236,15 +236,19 @@ def run(cfg) -> int:
 
 def load(store: ArtifactStore, ref: str = "latest", layout: str = LAYOUT.version) -> dict[str, Ensemble]:
     """The ensembles of a vision artifact by name; refused when it predicts another state layout."""
-    return _load(store.resolve(KIND, ref, schema_version=SCHEMA_VERSION, expect={"state_layout": layout}))
+    return _load(_resolve(store, ref, layout))
 
 
 def estimator(store: ArtifactStore, ref: str = "latest", travel_margin: float = 0.0):
     """A StateEstimator for a vision artifact (its ensembles, and the opening direction it recorded)."""
     from decoup.vision.estimator import StateEstimator
 
-    art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION, expect={"state_layout": LAYOUT.version})
+    art = _resolve(store, ref, LAYOUT.version)
     return StateEstimator(_load(art), open_axis=art.manifest.get("open_axis"), travel_margin=travel_margin)
+
+
+def _resolve(store: ArtifactStore, ref: str, layout: str):
+    return store.resolve(KIND, ref, schema_version=SCHEMA_VERSION, expect={"state_layout": layout})
 
 
 def _load(art) -> dict[str, Ensemble]:

@@ -133,7 +133,7 @@ class StateEstimator:
             axis = opening_direction(est["link_pose"], self.open_axis)
             self._track_handle(est, seen, axis)
             est = derive_open_poses(est, axis)
-        if not first:  # the per-step cost (the dynamic ensembles alone)
+        if not first:  # the per-step cost (the dynamic ensembles and the geometry, not the static ensemble)
             self.infer_s.append(time.perf_counter() - t0)
         self.last = est
         return est
