@@ -6,7 +6,7 @@ robot:
 preview: {cols: 5, size: 192, shader: default}
 oracle: {episodes_per_cabinet: 4}
 rl:
-  total_steps: 50000
+  total_steps: 60000      # run C's budget: 1.00 on train and test cabinets (BENCHMARKS.md)
   warmup_steps: 5000
   utd: 0.5
   eval_every: 10000
@@ -19,11 +19,12 @@ eval:
   seeds: [0]
   workers: 2
 collect:
-  episodes: 20
+  episodes: 60            # 20 gave a 6.9 cm handle error; the vision targets need the variety (BENCHMARKS.md)
   episodes_per_shard: 5
+  workers: 2
 vision:
   members: 3
-  epochs: 30
+  epochs: 15
 il:
   steps: 2000
   batch_size: 32
