@@ -96,6 +96,11 @@ class RLConfig:
     demo_ratio: float = 0.5
     critic_layer_norm: bool = False  # LayerNorm in the Q networks (RLPD: curbs over-estimation off the data)
     relative_features: bool = True  # append handle-to-finger vectors to the networks' input (decoup/rl/features.py)
+    # Beyond the paper: noise on the handle positions the skill observes while it trains (and in its
+    # demonstrations), m: an offset drawn per episode and fresh jitter per step, so that the skill expects the
+    # errors of the vision estimate (decoup/rl/torchrl_env.py). Its evaluations see the true state. 0 = off.
+    handle_offset_noise: float = 0.0
+    handle_jitter_noise: float = 0.0
     workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
     eval_episodes: int = 10
@@ -344,6 +349,9 @@ def validate(cfg: DictConfig) -> None:
     if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:
         raise UserError(f"bad value for 'rl.demo_episodes' ({cfg.rl.demo_episodes}) or 'rl.demo_ratio' "
                         f"({cfg.rl.demo_ratio})", "use demo_episodes >= 0 and a demo_ratio in [0, 1)")
+    for key in ("handle_offset_noise", "handle_jitter_noise"):
+        if not cfg.rl[key] >= 0:
+            raise UserError(f"bad value for 'rl.{key}': {cfg.rl[key]}", "use a standard deviation >= 0 (m)")
     from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
 
     bad = [j for j in cfg.robot.locked_joints if j not in BASE_JOINTS + ARM_JOINTS]

@@ -94,6 +94,7 @@ def test_seeded_runs_repeat(tmp_path):
     (["--device", "tpu"], "device"),
     (["rl.demo_ratio=1.5"], "rl.demo_ratio"),
     (["rl.demo_episodes=-1"], "rl.demo_episodes"),
+    (["rl.handle_offset_noise=-0.01"], "rl.handle_offset_noise"),
 ])
 def test_bad_options_fail_with_one_line(tmp_path, args, needle):
     assert_user_error(run_cli("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)
@@ -109,3 +110,35 @@ def test_sac_robot_baseline_trains_and_is_evaluated_directly(tmp_path):
     res = ArtifactStore(tmp_path).resolve("results")
     assert res.manifest["variant"] == "sac-robot" and res.manifest["parents"]["policy"] == art.id
     assert_user_error(run_cli("eval", "preset=smoke", "--agent", "ee", f"outputs_dir={tmp_path}"), "--agent robot")
+
+
+def test_handle_noise_moves_only_the_observed_handle_and_holds_its_offset_for_the_episode():
+    from tensordict import TensorDict
+
+    from decoup.rl.torchrl_env import DrawerEnv
+    from decoup.sim import catalog
+
+    cfg = config.load(["preset=smoke"])
+    specs = catalog.select(cfg.cabinets)
+    noisy, clean = (DrawerEnv(cfg, cabinets=specs, num_envs=1, handle_noise=h) for h in ((0.01, 0.0), (0.0, 0.0)))
+    handle = [LAYOUT.slices[f].start + i for f in ("handle_pose", "handle_open_pose") for i in range(3)]
+    errs = []
+    for episode in range(2):
+        for env in (noisy, clean):
+            env.set_seed(episode)
+        tds = [env.reset() for env in (noisy, clean)]
+        for t in range(3):
+            diff = tds[0]["observation"] - tds[1]["observation"]
+            rest = torch.ones(LAYOUT.dim, dtype=torch.bool)
+            rest[handle] = False
+            assert torch.equal(diff[0, rest], torch.zeros(int(rest.sum())))  # the rest, and the truth, untouched
+            d = diff[0, handle].reshape(2, 3)
+            assert torch.allclose(d[0], d[1], atol=1e-6) and float(d.abs().max()) > 0
+            errs.append((episode, d[0]))
+            act = TensorDict(action=torch.zeros(1, 8), batch_size=[1])
+            tds = [env.step(act.clone())["next"] for env in (noisy, clean)]
+    first = [e for ep, e in errs if ep == 0]
+    assert all(torch.allclose(first[0], e, atol=1e-6) for e in first)  # held for the episode (no jitter)
+    assert not torch.allclose(first[0], errs[-1][1], atol=1e-4)  # drawn again at the next reset
+    noisy.close()
+    clean.close()

@@ -29,12 +29,18 @@ def torch_device(cfg) -> torch.device:
     return torch.device(cfg.device)
 
 
+def handle_noise(cfg) -> tuple[float, float]:
+    return cfg.rl.handle_offset_noise, cfg.rl.handle_jitter_noise
+
+
 def _env_factory(cfg, cabinets, agent, reward_shift):
     # Workers re-import decoup; the config travels as a plain container.
     from omegaconf import OmegaConf
 
-    device = "cuda" if cfg["sim"]["backend"] == "physx_cuda" else "cpu"  # ManiSkill's tensors stay where they are
-    return DrawerEnv(OmegaConf.create(cfg), agent=agent, cabinets=cabinets, reward_shift=reward_shift, device=device)
+    cfg = OmegaConf.create(cfg)
+    device = "cuda" if cfg.sim.backend == "physx_cuda" else "cpu"  # ManiSkill's tensors stay where they are
+    return DrawerEnv(cfg, agent=agent, cabinets=cabinets, reward_shift=reward_shift, device=device,
+                     handle_noise=handle_noise(cfg))
 
 
 def make_train_env(cfg, cabinets):

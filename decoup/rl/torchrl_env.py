@@ -8,6 +8,12 @@ Keys: observation (state vector), action, reward, done / terminated / truncated,
 an episode (no bootstrapping); the 200-step limit truncates it (bootstrapping). The training reward is
 ManiSkill1's normalized dense reward shifted by `reward_shift` (default -1, so it is <= 0 and ending an episode
 early by succeeding is never worse than continuing).
+
+Beyond the paper, `handle_noise` = (offset, jitter) corrupts the handle positions the agent observes (handle_pose
+and handle_open_pose together, as the vision estimate errs): a Gaussian offset (std in m per axis) drawn at each
+reset and held for the episode, plus fresh Gaussian jitter each step. A skill trained on it expects the ~1 cm
+errors of the vision ensembles (BENCHMARKS.md, "Vision"). Reward and success stay those of the true state. The
+draws come from torch's global generator, which train-rl checkpoints.
 """
 
 from __future__ import annotations
@@ -17,10 +23,12 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from decoup.sim.state import LAYOUTS
+
 
 class DrawerEnv(EnvBase):
     def __init__(self, cfg, agent: str = "floating_gripper", cabinets=None, reward_shift: float = -1.0,
-                 num_envs: int | None = None, device: str = "cpu"):
+                 num_envs: int | None = None, device: str = "cpu", handle_noise=(0.0, 0.0)):
         from decoup.sim.env import make_env
 
         n = num_envs or cfg.sim.num_envs
@@ -30,6 +38,10 @@ class DrawerEnv(EnvBase):
         self._next_seed: int | None = None
         obs_dim = self._env.unwrapped.single_observation_space.shape[-1]
         act_dim = self._env.unwrapped.single_action_space.shape[-1]
+        self.handle_noise = tuple(float(v) for v in handle_noise)
+        sl = next(lay for lay in LAYOUTS.values() if lay.dim == obs_dim).slices
+        self._handle_xyz = [sl[f].start + i for f in ("handle_pose", "handle_open_pose") for i in range(3)]
+        self._offset = torch.zeros(n, 3)
         self.observation_spec = Composite(
             observation=Unbounded(shape=(n, obs_dim), dtype=torch.float32, device=device),
             success=Categorical(2, shape=(n, 1), dtype=torch.bool, device=device), shape=(n,), device=device)
@@ -44,9 +56,22 @@ class DrawerEnv(EnvBase):
     def maniskill(self):
         return self._env.unwrapped
 
-    def _obs_td(self, obs: torch.Tensor, success: torch.Tensor) -> TensorDict:
-        return TensorDict(observation=obs.to(self.device).float(), success=success.reshape(-1, 1).to(self.device),
-                          batch_size=self.batch_size, device=self.device)
+    def _noisy(self, obs: torch.Tensor, reset_idx=None) -> torch.Tensor:
+        offset_std, jitter_std = self.handle_noise
+        if not (offset_std or jitter_std):
+            return obs
+        if reset_idx is not None:
+            idx = slice(None) if isinstance(reset_idx, slice) else reset_idx.cpu()
+            self._offset[idx] = offset_std * torch.randn_like(self._offset[idx])
+        err = self._offset + jitter_std * torch.randn_like(self._offset)
+        obs = obs.clone()
+        obs[:, self._handle_xyz] += err.repeat(1, 2).to(obs.device, obs.dtype)
+        return obs
+
+    def _obs_td(self, obs: torch.Tensor, success: torch.Tensor, reset_idx=None) -> TensorDict:
+        return TensorDict(observation=self._noisy(obs, reset_idx).to(self.device).float(),
+                          success=success.reshape(-1, 1).to(self.device), batch_size=self.batch_size,
+                          device=self.device)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = tensordict.get("_reset", None) if tensordict is not None else None
@@ -56,9 +81,10 @@ class DrawerEnv(EnvBase):
             obs, info = self._env.reset(seed=seed, options=dict(env_idx=idx))
         else:
             obs, info = self._env.reset(seed=seed)
+            idx = slice(None)
         n = self.batch_size[0]
         zeros = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-        out = self._obs_td(obs, info["success"] if "success" in info else zeros)
+        out = self._obs_td(obs, info["success"] if "success" in info else zeros, reset_idx=idx)
         out.update(dict(done=zeros.clone(), terminated=zeros.clone(), truncated=zeros.clone()))
         return out
 

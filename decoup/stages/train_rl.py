@@ -136,8 +136,12 @@ class Trainer:
         cfg, n = self.cfg, self.cfg.rl.demo_episodes
         with progress("episodes") as bar, torch_threads(SIM_THREADS):
             task = bar.add_task("oracle demos", total=n, status="")
-            data = demos.record(self.eval_env, n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
-                                on_episode=lambda: bar.advance(task))
+            self.eval_env.handle_noise = sac.handle_noise(cfg)  # the demonstrations see what training sees
+            try:
+                data = demos.record(self.eval_env, n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
+                                    on_episode=lambda: bar.advance(task))
+            finally:
+                self.eval_env.handle_noise = (0.0, 0.0)
         self.demos = sac.make_demo_buffer(data.numel())
         self.demos.extend(data)
         self.counters["env_steps"] += data.numel()
