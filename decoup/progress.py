@@ -24,13 +24,22 @@ from rich.text import Text
 LOG_EVERY_S = 30.0
 
 
+def rate(task) -> float | None:
+    """Rich's windowed rate, or the average since the start where the window holds too few updates (work that
+    advances in coarse steps, e.g. one collect shard a minute, would otherwise read 0/s)."""
+    speed = task.finished_speed or task.speed
+    if not speed and task.elapsed and task.completed:
+        speed = task.completed / task.elapsed
+    return speed
+
+
 class RateColumn(ProgressColumn):
     def __init__(self, unit: str):
         super().__init__()
         self.unit = unit
 
     def render(self, task) -> Text:
-        speed = task.finished_speed or task.speed
+        speed = rate(task)
         return Text(f"{speed:7.1f} {self.unit}/s" if speed else f"      - {self.unit}/s", style="cyan")
 
 
@@ -47,8 +56,11 @@ class _Progress(Progress):
         if self._plain and now - self._last_log >= LOG_EVERY_S:
             self._last_log = now
             t = self._tasks[task_id]
-            speed = t.speed or 0.0
-            eta = f"{t.time_remaining:.0f}s" if t.time_remaining is not None else "-"
+            speed = rate(t) or 0.0
+            remaining = t.time_remaining
+            if remaining is None and speed and t.total:
+                remaining = (t.total - t.completed) / speed
+            eta = f"{remaining:.0f}s" if remaining is not None else "-"
             print(f"[{t.description}] {t.completed:.0f}/{t.total:.0f} {self.unit}, {speed:.1f} {self.unit}/s, "
                   f"eta {eta}, {t.fields.get('status', '')}", file=sys.stderr, flush=True)
 

@@ -65,3 +65,16 @@ def test_unknown_command_is_one_line_exit_2():
 def test_flag_names_work_as_bare_overrides():
     cfg = yaml.safe_load(run_cli("config", "show", "split=test", "train_size=5").stdout)
     assert cfg["cabinets"]["split"] == "test" and cfg["cabinets"]["train_size"] == 5
+
+
+def test_progress_rate_falls_back_to_the_average_for_coarse_updates():
+    import time
+
+    from decoup.progress import progress, rate
+
+    with progress("frames") as bar:
+        task = bar.add_task("collect", total=100, status="")
+        time.sleep(0.05)
+        bar.update(task, advance=40)  # one update: rich's windowed rate has nothing to compare it with
+        t = bar.tasks[0]
+        assert not t.speed and 0 < rate(t) <= 40 / 0.05
