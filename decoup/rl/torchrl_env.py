@@ -60,9 +60,8 @@ class DrawerEnv(EnvBase):
         offset_std, jitter_std = self.handle_noise
         if not (offset_std or jitter_std):
             return obs
-        if reset_idx is not None:
-            idx = slice(None) if isinstance(reset_idx, slice) else reset_idx.cpu()
-            self._offset[idx] = offset_std * torch.randn_like(self._offset[idx])
+        if reset_idx is not None:  # the environments just reset draw their episode's offset
+            self._offset[reset_idx] = offset_std * torch.randn(len(reset_idx), 3)
         err = self._offset + jitter_std * torch.randn_like(self._offset)
         obs = obs.clone()
         obs[:, self._handle_xyz] += err.repeat(1, 2).to(obs.device, obs.dtype)
@@ -79,9 +78,10 @@ class DrawerEnv(EnvBase):
         if mask is not None and not bool(mask.all()) and self.batch_size[0] > 1:
             idx = mask.reshape(-1).nonzero().reshape(-1)
             obs, info = self._env.reset(seed=seed, options=dict(env_idx=idx))
+            idx = idx.cpu()
         else:
             obs, info = self._env.reset(seed=seed)
-            idx = slice(None)
+            idx = torch.arange(self.batch_size[0])
         n = self.batch_size[0]
         zeros = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
         out = self._obs_td(obs, info["success"] if "success" in info else zeros, reset_idx=idx)
