@@ -381,6 +381,22 @@ def to_dict(cfg: DictConfig) -> dict:
     return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
 
 
+# Keys added after artifacts had been written, each with the value that behaves as before the key existed. While
+# at that value they stay out of the run and step keys, so adding an option does not orphan earlier checkpoints,
+# collections and pipeline steps. A key that changes results at every value does not belong here.
+LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0}
+
+
+def key_dict(cfg: DictConfig) -> dict:
+    """The configuration as run and step keys hash it: to_dict without LATER_KEYS at their neutral values."""
+    full = to_dict(cfg)
+    for dotted, neutral in LATER_KEYS.items():
+        section, key = dotted.split(".")
+        if key in full.get(section, {}) and full[section][key] == neutral:
+            del full[section][key]
+    return full
+
+
 def outputs_dir(cfg: DictConfig) -> Path:
     path = Path(cfg.outputs_dir)
     return path if path.is_absolute() else Path.cwd() / path

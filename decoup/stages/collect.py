@@ -61,7 +61,7 @@ class NoisyDriver:
 
 
 def run_key(cfg) -> str:
-    full = config.to_dict(cfg)
+    full = config.key_dict(cfg)
     d = {k: full[k] for k in COLLECT_KEYS}
     d["collect"].pop("workers")
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]

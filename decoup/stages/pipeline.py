@@ -57,7 +57,7 @@ def derive(cfg, overrides: dict):
 
 
 def step_key(cfg, step: Step) -> str:
-    full = config.to_dict(derive(cfg, step.overrides))
+    full = config.key_dict(derive(cfg, step.overrides))
     for volatile in ("workers",):  # process counts change nothing in the results
         for sec in ("rl", "eval", "collect"):
             full[sec].pop(volatile, None)

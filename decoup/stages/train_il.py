@@ -87,7 +87,7 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
 
 def run_key(cfg, dataset_id: str) -> str:
     """Runs of the same training configuration on the same dataset share checkpoints, whatever their step budget."""
-    full = config.to_dict(cfg)
+    full = config.key_dict(cfg)
     d = {k: full[k] for k in TRAINING_KEYS}
     d["il"].pop("steps")
     d["il"]["dataset"] = dataset_id

@@ -46,7 +46,7 @@ TRAINING_KEYS = ("seed", "device", "cabinets", "robot", "sim", "rl")  # what cha
 def run_key(cfg) -> str:
     """Runs whose training configuration matches share checkpoints, whatever their step budget, resume flag or
     the settings of other stages."""
-    full = config.to_dict(cfg)
+    full = config.key_dict(cfg)
     d = {k: full[k] for k in TRAINING_KEYS}
     d["rl"].pop("total_steps")
     d["robot"].pop("locked_joints", None)
