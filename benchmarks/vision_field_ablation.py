@@ -15,13 +15,11 @@ and `@AX/AY/AZ~M` also a travel margin of M (m).
 
 from __future__ import annotations
 
-import argparse
-import multiprocessing as mp
 import time
 
 import numpy as np
+import robot_v_episodes
 
-from decoup import config
 from decoup.sim.state import DYNAMIC, STATIC
 
 _EV = None
@@ -33,15 +31,11 @@ def fields_of(cond: str) -> tuple[str, ...]:
 
 def _init(cfg_dict, root, cond):
     global _EV
-    from pathlib import Path
-
     import torch
-    from omegaconf import OmegaConf
 
     from decoup.sim.state import LAYOUT
-    from decoup.stages.evaluate import Evaluator
 
-    _EV = Evaluator(OmegaConf.create(cfg_dict), Path(root))
+    _EV = robot_v_episodes.evaluator(cfg_dict, root)
     est, observe = _EV.estimator, _EV.estimator.observe
     if ":" in cond:  # the truth, its handle position perturbed
         kind, arg = cond.split(":")
@@ -75,25 +69,14 @@ def _job(job):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", required=True)
-    ap.add_argument("--vision", required=True)
-    ap.add_argument("--episodes", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=2)
+    ap = robot_v_episodes.arg_parser(__doc__)
     ap.add_argument("--conditions", default="all,static,dynamic")
-    ap.add_argument("overrides", nargs="*")
     a = ap.parse_args()
-    cfg = config.load(["eval.agent=robot", "eval.state=vision", "cabinets.split=test", f"eval.policy={a.policy}",
-                       f"eval.vision={a.vision}", *a.overrides])
-    root = str(config.outputs_dir(cfg))
-    jobs = [(a.seed, i) for i in range(a.episodes)]
+    cfg = robot_v_episodes.load_config(a)
     print("| fields from vision | success | mean final opening | episodes | wall (s) |\n|---|---:|---:|---:|---:|")
     for cond in a.conditions.split(","):
         t0 = time.time()
-        with mp.get_context("spawn").Pool(a.workers, initializer=_init,
-                                          initargs=(config.to_dict(cfg), root, cond)) as pool:
-            recs = pool.map(_job, jobs)
+        recs = robot_v_episodes.run(cfg, a, _job, _init, cond)
         print(f"| {cond} | {np.mean([r['success'] for r in recs]):.2f} | "
               f"{np.mean([r['opening'] for r in recs]):.2f} | {len(recs)} | {time.time() - t0:.0f} |", flush=True)
         failed = [f"{r['cabinet']}: {r['opening']:.2f}" for r in recs if not r["success"]]

@@ -12,29 +12,21 @@ to read. Errors are world-frame, cm.
 
 from __future__ import annotations
 
-import argparse
 import json
-import multiprocessing as mp
 
 import numpy as np
-
-from decoup import config
+import robot_v_episodes
 
 _EV = None
 
 
 def _init(cfg_dict, root):
     global _EV
-    from pathlib import Path
-
-    from omegaconf import OmegaConf
-
     import decoup.vision.estimator as estimator_mod
     from decoup.sim.state import LAYOUT
-    from decoup.stages.evaluate import Evaluator
     from decoup.vision.pointnet import HANDLE
 
-    _EV = Evaluator(OmegaConf.create(cfg_dict), Path(root))
+    _EV = robot_v_episodes.evaluator(cfg_dict, root)
     _EV.log, _EV.seen = [], dict(points=-1, raw=None, spread=float("nan"))
     est, predict = _EV.estimator, estimator_mod.predict_fields
     observe, substitute = est.observe, est.substitute
@@ -86,22 +78,12 @@ def summary(rec: dict, log: list[dict], near: float) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", required=True)
-    ap.add_argument("--vision", required=True)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--episodes", type=int, default=10)
-    ap.add_argument("--workers", type=int, default=2)
+    ap = robot_v_episodes.arg_parser(__doc__)
     ap.add_argument("--near", type=float, default=0.04, help="fingers-to-handle distance (m) that counts as near")
     ap.add_argument("--json", default="", help="also write the per-call logs here")
-    ap.add_argument("overrides", nargs="*")
     a = ap.parse_args()
-    cfg = config.load(["eval.agent=robot", "eval.state=vision", "cabinets.split=test", f"eval.policy={a.policy}",
-                       f"eval.vision={a.vision}", *a.overrides])
-    jobs = [(a.seed, i) for i in range(a.episodes)]
-    with mp.get_context("spawn").Pool(a.workers, initializer=_init,
-                                      initargs=(config.to_dict(cfg), str(config.outputs_dir(cfg)))) as pool:
-        res = pool.map(_job, jobs)
+    cfg = robot_v_episodes.load_config(a)
+    res = robot_v_episodes.run(cfg, a, _job, _init)
     if a.json:
         with open(a.json, "w") as f:
             json.dump([dict(record=r, log=log) for r, log in res], f)

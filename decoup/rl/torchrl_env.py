@@ -18,6 +18,8 @@ draws come from torch's global generator, which train-rl checkpoints.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
@@ -51,6 +53,15 @@ class DrawerEnv(EnvBase):
             done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=device),
             terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=device),
             truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=device), shape=(n,), device=device)
+
+    @contextmanager
+    def noisy_handles(self, handle_noise):
+        """handle_noise = (offset, jitter) inside the block, as before after it."""
+        before, self.handle_noise = self.handle_noise, tuple(float(v) for v in handle_noise)
+        try:
+            yield self
+        finally:
+            self.handle_noise = before
 
     @property
     def maniskill(self):

@@ -134,14 +134,12 @@ class Trainer:
     def record_demos(self) -> None:
         """Oracle episodes into the demo buffer; their env steps count toward the budget."""
         cfg, n = self.cfg, self.cfg.rl.demo_episodes
-        with progress("episodes") as bar, torch_threads(SIM_THREADS):
+        # The demonstrations see the handle noise training sees; the evaluations after them the true state.
+        with progress("episodes") as bar, torch_threads(SIM_THREADS), \
+                self.eval_env.noisy_handles(sac.handle_noise(cfg)):
             task = bar.add_task("oracle demos", total=n, status="")
-            self.eval_env.handle_noise = sac.handle_noise(cfg)  # the demonstrations see what training sees
-            try:
-                data = demos.record(self.eval_env, n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
-                                    on_episode=lambda: bar.advance(task))
-            finally:
-                self.eval_env.handle_noise = (0.0, 0.0)
+            data = demos.record(self.eval_env, n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
+                                on_episode=lambda: bar.advance(task))
         self.demos = sac.make_demo_buffer(data.numel())
         self.demos.extend(data)
         self.counters["env_steps"] += data.numel()
