@@ -27,6 +27,7 @@ from rich.console import Console
 from decoup import config, threads
 from decoup.artifacts import ArtifactStore
 from decoup.errors import UserError
+from decoup.processes import claim, die_with_parent
 from decoup.progress import progress
 from decoup.sim.state import DYNAMIC, LAYOUT, OBJECT_FIELDS, ROBOT_LAYOUT, STATIC
 
@@ -180,6 +181,11 @@ def run(cfg) -> int:
 
         policy_mod.load(store, cfg.collect.skill, layout=LAYOUT.version)
     work = store.root / "collect" / ".work" / run_key(cfg)
+    with claim(work, "collect"):
+        return _collect(cfg, store, work, console)
+
+
+def _collect(cfg, store, work, console) -> int:
     if work.exists() and not cfg.resume:
         shutil.rmtree(work)
     work.mkdir(parents=True, exist_ok=True)
@@ -206,7 +212,7 @@ def run(cfg) -> int:
             import multiprocessing as mp
 
             jobs = [(config.to_dict(cfg), str(store.root), str(paths[i]), plan[i]) for i in todo]
-            with mp.get_context("spawn").Pool(cfg.collect.workers) as pool:
+            with mp.get_context("spawn").Pool(cfg.collect.workers, initializer=die_with_parent) as pool:
                 for n, info in enumerate(pool.imap_unordered(_worker, jobs)):
                     bar.update(task, advance=info["frames"], status=f"shard {n + 1}/{len(todo)}")
     return _publish(cfg, store, paths, plan, time.time() - t0, work)

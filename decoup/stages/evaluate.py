@@ -252,6 +252,9 @@ def _init_worker(cfg_dict: dict, root: str) -> None:
     global _WORKER
     from omegaconf import OmegaConf
 
+    from decoup.processes import die_with_parent
+
+    die_with_parent()
     _WORKER = Evaluator(OmegaConf.create(cfg_dict), Path(root))
 
 

@@ -31,6 +31,7 @@ from decoup.checkpoint import Checkpointer
 from decoup.errors import UserError
 from decoup.il import policy as il_policy
 from decoup.il.models import proprio
+from decoup.processes import claim
 from decoup.progress import progress
 from decoup.sim.pointcloud import N_POINTS
 from decoup.sim.state import ROBOT_LAYOUT
@@ -205,6 +206,11 @@ def run(cfg) -> int:
     store = ArtifactStore(config.outputs_dir(cfg))
     data = load_demos(store, cfg.il.dataset)
     work = work_dir(cfg, data["dataset"])
+    with claim(work, "train-il"):
+        return _train(cfg, store, data, work, console)
+
+
+def _train(cfg, store, data, work, console) -> int:
     trainer = Trainer(cfg, data, work)
     if cfg.resume and trainer.ckpt.latest() is not None:
         path = trainer.restore()

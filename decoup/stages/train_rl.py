@@ -26,6 +26,7 @@ from rich.console import Console
 from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.checkpoint import Checkpointer
+from decoup.processes import claim
 from decoup.progress import progress
 from decoup.rl import demos, evaluate, sac
 from decoup.rl.policy import KIND, SCHEMA_VERSION
@@ -274,6 +275,11 @@ def run(cfg) -> int:
     random.seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
     work = work_dir(cfg)
+    with claim(work, "train-rl"):
+        return _train(cfg, store, work, console)
+
+
+def _train(cfg, store, work, console) -> int:
     trainer = Trainer(cfg, catalog.select(cfg.cabinets), work)
     if cfg.rl.demo_episodes and cfg.rl.agent != "floating_gripper":
         console.print("SAC-robot: no oracle demonstrations (rl.demo_episodes applies to the floating gripper only)")

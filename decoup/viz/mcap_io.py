@@ -6,7 +6,8 @@ shards (`collect.demos=true`) add `/action` per frame: the robot's 13-D normaliz
 observation, the reward and terminated/truncated it earned, and the robot's state vector (imitation learning's
 input); it is written just before the frame's `/object_state`, which closes a frame.
 
-Writing goes to `<name>.tmp` and is renamed when the shard is finished: a shard file without `.tmp` is complete.
+Writing goes to `<name>.<pid>.tmp` (one per writer) and is renamed when the shard is finished: a shard file
+without `.tmp` is complete.
 """
 
 from __future__ import annotations
@@ -104,7 +105,7 @@ class ShardWriter:
         """robot_layout: record `/action` (demonstrations) with robot state vectors of that layout."""
         from mcap.writer import Writer
 
-        self.path, self.tmp = Path(path), Path(f"{path}.tmp")
+        self.path, self.tmp = Path(path), Path(f"{path}.{os.getpid()}.tmp")  # one per writer
         self.fields = state_fields
         self._f = open(self.tmp, "wb")
         self.w = Writer(self._f)
