@@ -197,10 +197,6 @@ class PipelineConfig:
     variants: list[str] = field(default_factory=lambda: ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot"])
     splits: list[str] = field(default_factory=lambda: ["train", "test"])
     test_episodes: int = 10  # held-out episodes collected on the test cabinets for the vision metrics (0: none)
-    # Who drives the vision and demonstration collections: `trained`, the pipeline's own skill (with
-    # collect.noise), as the paper does, or `oracle`. The estimate must be good where the skill goes: oracle data
-    # left a 2-4 cm handle error at the learned skill's grasps (BENCHMARKS.md, Vision).
-    collect_skill: str = "trained"
     report: bool = True  # end with `decoup report` (a sweep writes one report after its last job)
 
 
@@ -353,9 +349,6 @@ def validate(cfg: DictConfig) -> None:
     if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:
         raise UserError(f"bad value for 'rl.demo_episodes' ({cfg.rl.demo_episodes}) or 'rl.demo_ratio' "
                         f"({cfg.rl.demo_ratio})", "use demo_episodes >= 0 and a demo_ratio in [0, 1)")
-    if cfg.pipeline.collect_skill not in ("trained", "oracle"):
-        raise UserError(f"bad value for 'pipeline.collect_skill': {cfg.pipeline.collect_skill}",
-                        "use trained (the pipeline's skill) or oracle")
     for key in ("handle_offset_noise", "handle_jitter_noise"):
         if not cfg.rl[key] >= 0:
             raise UserError(f"bad value for 'rl.{key}': {cfg.rl[key]}", "use a standard deviation >= 0 (m)")

@@ -50,7 +50,6 @@ def test_default_preset_is_quick():
     (["robot.camera=3"], "robot.camera"),
     (["robot.camera.width=0"], "robot.camera.width"),
     (["sim.open_extent=1.5"], "sim.open_extent"),
-    (["pipeline.collect_skill=expert"], "pipeline.collect_skill"),
     (["cabinets.source=partnet"], "cabinets.root"),
     (["notanoverride"], "notanoverride"),
     (["--bogus", "1"], "--bogus"),

@@ -107,11 +107,6 @@ class Pipeline:
         return art_id
 
 
-def collector(cfg, policy: str) -> tuple[str, dict]:
-    """collect.skill and the collection's parents: the pipeline's skill or the oracle (pipeline.collect_skill)."""
-    return ("oracle", {}) if cfg.pipeline.collect_skill == "oracle" else (policy, {"policy": policy})
-
-
 TRAIN = TRAINING_KEYS  # the sections each stage reads
 COLLECT = COLLECT_KEYS
 EVAL = ("seed", "cabinets", "robot", "sim", "eval")
@@ -128,7 +123,8 @@ def run(cfg) -> int:
                                train | {"rl.agent": "mobile_panda", "rl.demo_episodes": 0}))
     vision = None
     if any(v.endswith("-v") for v in variants):
-        skill, parents = collector(cfg, policy)
+        skill = policy if cfg.collect.skill != "oracle" else "oracle"
+        parents = {} if skill == "oracle" else {"policy": policy}
         dataset = p.run(Step("collect", "collect", "dataset", COLLECT, train | {"collect.skill": skill}, parents))
         test_ds = ""
         if cfg.pipeline.test_episodes:
@@ -141,7 +137,8 @@ def run(cfg) -> int:
     il = {}  # BC-robot / BCQ-robot: demonstrations of the decoupled system, then offline training
     il_algos = [v.split("-")[0] for v in variants if v in IL_VARIANTS]
     if il_algos:
-        skill, parents = collector(cfg, policy)
+        skill = policy if cfg.collect.skill != "oracle" else "oracle"
+        parents = {} if skill == "oracle" else {"policy": policy}
         demos = p.run(Step("collect (demonstrations)", "collect", "dataset", COLLECT,
                            train | {"collect.skill": skill, "collect.demos": True}, parents))
         for algo in il_algos:
