@@ -214,3 +214,45 @@ def test_the_travel_margin_lengthens_the_travel_and_the_derived_open_poses():
     left = lambda est: (est["travel"] - est["opening"]).clamp(min=0)[0, 0]  # noqa: E731
     step = (longer["handle_open_pose"] - plain["handle_open_pose"])[0, :3].norm()
     assert torch.isclose(step, left(longer) - left(plain), atol=1e-5) and float(left(longer)) > 0
+
+
+def test_looks_with_too_few_handle_points_are_ignored_and_the_best_look_can_be_kept():
+    from decoup.vision.estimator import cloud_tensor, opening_direction
+
+    torch.manual_seed(0)
+    ensembles = {"static": Ensemble(2, sum(SIZES[f] for f in STATIC), (8,), (8,), fields=STATIC),
+                 "dynamic": Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8,), (8,), fields=DYNAMIC),
+                 "handle": Ensemble(2, 7, (8,), (8,), positions=(0,), fields=("handle_pose",), crop=16)}
+
+    def cloud(handle_points: int) -> dict:
+        pts = torch.rand(1, 1200, 9)
+        pts[..., 6:] = 0
+        pts[0, :handle_points, 6] = 1
+        return dict(xyz=pts[..., :3], rgb=pts[..., 3:6], mask=pts[..., 6:] > 0)
+
+    def closed(est, c):  # where the network's look at cloud c puts the closed drawer's handle
+        out = est._means(("static", "dynamic"), cloud_tensor(c))
+        return ensembles["handle"].predict(cloud_tensor(c))[0][:, :3] - out["opening"] * opening_direction(
+            out["link_pose"], est.open_axis)
+
+    def handle(est, c):  # the estimate for cloud c, and where the look `ref` carried to it would put the handle
+        out = est.observe(c)
+        return out["handle_pose"][:, :3], lambda ref: ref + out["opening"] * opening_direction(out["link_pose"],
+                                                                                                est.open_axis)
+
+    many, some, few = cloud(12), cloud(4), cloud(2)
+    last = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0], handle_min_points=3)
+    last.observe(some)
+    got, carried = handle(last, few)  # two points are no look: still the first one, carried
+    assert torch.allclose(got, carried(closed(last, some)), atol=1e-5)
+
+    best = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0], handle_min_points=3, handle_memory="best")
+    best.observe(many)
+    best.observe(some)  # a look, but a worse one than the first
+    got, carried = handle(best, few)
+    assert torch.allclose(got, carried(closed(best, many)), atol=1e-5)
+    last.observe(many)
+    got, carried = handle(last, some)  # `last` takes every look
+    assert torch.allclose(got, carried(closed(last, some)), atol=1e-5)
+    with pytest.raises(ValueError):
+        StateEstimator(ensembles, handle_memory="mean")
