@@ -119,11 +119,6 @@ class EvalConfig:
     # (the ensemble guesses ~the training mean, 12 cm short on the deepest test drawer); erring long costs
     # nothing (the joint limit stops the drawer), erring short makes the skill stop pulling early (BENCHMARKS.md).
     travel_margin: float = 0.1
-    # state=vision: a cloud is a look at the handle when it shows at least handle_min_points of its points; between
-    # looks the handle is carried with the drawer from the kept look, the last one or the best (most handle
-    # points). Few points err by centimetres (BENCHMARKS.md, Vision).
-    handle_min_points: int = 1
-    handle_memory: str = "last"
     il_policy: str = ""  # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
     workers: int = 1  # processes; episodes are seeded, so results do not depend on it
     record: int = 0  # record the first N episodes (seed eval.seeds[0]) as rerun .rrd + MCAP files
@@ -343,10 +338,6 @@ def validate(cfg: DictConfig) -> None:
     if cfg.vision.handle_points < 0:
         raise UserError(f"bad value for 'vision.handle_points': {cfg.vision.handle_points}",
                         "use a number of points for the handle ensemble's crop, or 0 for none")
-    if cfg.eval.handle_memory not in ("last", "best"):
-        raise UserError(f"bad value for 'eval.handle_memory': {cfg.eval.handle_memory}", "use last or best")
-    if cfg.eval.handle_min_points < 1:
-        raise UserError(f"bad value for 'eval.handle_min_points': {cfg.eval.handle_min_points}", "use 1 or more")
     if cfg.eval.travel_margin < 0:
         raise UserError(f"bad value for 'eval.travel_margin': {cfg.eval.travel_margin}",
                         "use a margin in metres >= 0 (0 = the estimate as it is)")

@@ -128,5 +128,3 @@ def test_eval_errors(tmp_path):
     assert_user_error(run_cli("eval", "controller=mpc"), "eval.controller")
     assert_user_error(run_cli("eval", "robot.locked_joints=[elbow]"), "robot.locked_joints")
     assert_user_error(run_cli("eval", "eval.travel_margin=-0.1"), "eval.travel_margin")
-    assert_user_error(run_cli("eval", "eval.handle_min_points=0"), "eval.handle_min_points")
-    assert_user_error(run_cli("eval", "eval.handle_memory=mean"), "eval.handle_memory")

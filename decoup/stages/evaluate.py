@@ -155,9 +155,7 @@ class Evaluator:
         if vision:
             from decoup.stages import train_vision
 
-            self.estimator = train_vision.estimator(store, cfg.eval.vision, travel_margin=cfg.eval.travel_margin,
-                                                    handle_min_points=cfg.eval.handle_min_points,
-                                                    handle_memory=cfg.eval.handle_memory)
+            self.estimator = train_vision.estimator(store, cfg.eval.vision, cfg.eval.travel_margin)
             driver = VisionDriver(driver, self.estimator)
         self.driver = driver
         if cfg.eval.agent == "robot" and agent != "mobile_panda":

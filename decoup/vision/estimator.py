@@ -75,14 +75,11 @@ def derive_open_poses(est: dict[str, torch.Tensor], axis: torch.Tensor) -> dict[
 
 
 class StateEstimator:
-    def __init__(self, ensembles: dict, open_axis=None, travel_margin: float = 0.0, handle_min_points: int = 1,
-                 handle_memory: str = "last"):
+    def __init__(self, ensembles: dict, open_axis=None, travel_margin: float = 0.0):
         """Takes the ensembles for inference: they are put in eval mode with BatchNorm folded (in place).
         `open_axis`: the drawers' opening direction in their link frame (None: the static ensemble's open poses).
         `travel_margin` (m) is added to the travel estimate: erring long costs nothing (the joint limit stops the
-        drawer), erring short makes the skill stop pulling early. `handle_min_points`: a cloud is a look at the
-        handle when it shows at least that many handle points; `handle_memory`: which look the handle is
-        carried from, `last` or `best` (the one that showed the most handle points; the latest among equals)."""
+        drawer), erring short makes the skill stop pulling early."""
         for ens in ensembles.values():
             ens.eval()
             for m in ens.members:
@@ -90,14 +87,11 @@ class StateEstimator:
         self.ensembles = ensembles
         self.open_axis = None if open_axis is None else torch.as_tensor(open_axis, dtype=torch.float32)
         self.travel_margin = float(travel_margin)
-        if handle_memory not in ("last", "best"):
-            raise ValueError(f"handle_memory: last or best, not {handle_memory!r}")
-        self.handle_min_points, self.handle_memory = int(handle_min_points), handle_memory
         self.slices = LAYOUT.slices
         self.last: dict[str, torch.Tensor] | None = None
         self.static_est: dict[str, torch.Tensor] | None = None
         self.static_saw_handle = False
-        self.handle_ref: tuple[torch.Tensor, torch.Tensor] | None = None  # the look kept, its handle points
+        self.handle_ref: tuple[torch.Tensor, torch.Tensor] | None = None  # last look, whether any
         self.infer_s: list[float] = []
 
     def reset(self) -> None:
@@ -105,22 +99,19 @@ class StateEstimator:
         self.last = self.static_est = self.handle_ref = None
         self.static_saw_handle = False
 
-    def _track_handle(self, est: dict[str, torch.Tensor], points: torch.Tensor, axis: torch.Tensor) -> None:
+    def _track_handle(self, est: dict[str, torch.Tensor], seen: torch.Tensor, axis: torch.Tensor) -> None:
         """The handle moves only with the drawer, along its axis. Where a cloud shows no handle point (the hand
-        hides it, or the view misses it) the network's handle estimate is ~6 cm off, 2-3 cm with 1-9 points and
-        ~0.5 cm with 10 or more: the handle is then a kept look at the closed drawer's handle (the last, or the
-        best), moved by the opening now. Before the first look, the network's own estimate. points: handle points
-        in this cloud [b, 1]; axis: the opening direction [b, 3], world frame."""
+        hides it, or the view misses it) the network's handle estimate is ~6 cm off, against ~1 cm where it is
+        seen: the handle is then the last one seen, moved by the change in opening since. Before the first look,
+        the network's own estimate. seen: [b, 1]; axis: the opening direction [b, 3], world frame."""
         closed = est["handle_pose"][:, :3] - est["opening"] * axis  # where this look puts the closed drawer's handle
-        look = points >= self.handle_min_points
         if self.handle_ref is None:
-            self.handle_ref = (closed, torch.zeros_like(points))
-        kept, kept_points = self.handle_ref
-        take = look & ((points >= kept_points) if self.handle_memory == "best" else True)
-        kept, kept_points = torch.where(take, closed, kept), torch.where(take, points, kept_points)
-        self.handle_ref = (kept, kept_points)
-        est["handle_pose"] = torch.cat([torch.where(kept_points > 0, kept + est["opening"] * axis,
-                                                    est["handle_pose"][:, :3]), est["handle_pose"][:, 3:]], 1)
+            self.handle_ref = (closed, seen)
+        last, have = self.handle_ref
+        last, have = torch.where(seen, closed, last), have | seen
+        self.handle_ref = (last, have)
+        est["handle_pose"] = torch.cat([torch.where(have, last + est["opening"] * axis, est["handle_pose"][:, :3]),
+                                        est["handle_pose"][:, 3:]], 1)
 
     def _means(self, groups, x) -> dict[str, torch.Tensor]:
         return {f: v[0] for f, v in predict_fields(self.ensembles, groups, x).items()}
@@ -131,8 +122,8 @@ class StateEstimator:
         t0 = time.perf_counter()
         x = cloud_tensor(pointcloud)
         first = self.static_est is None
-        points = (x[..., HANDLE] > 0).sum(dim=1, keepdim=True)
-        handle_seen = bool((points > 0).all())
+        seen = (x[..., HANDLE] > 0).any(dim=1, keepdim=True)
+        handle_seen = bool(seen.all())
         if first or (handle_seen and not self.static_saw_handle):
             self.static_est = self._means(STATIC_GROUPS, x)
             self.static_est["travel"] = self.static_est["travel"] + self.travel_margin
@@ -140,7 +131,7 @@ class StateEstimator:
         est = self.static_est | self._means(DYNAMIC_GROUPS, x)
         if self.open_axis is not None:
             axis = opening_direction(est["link_pose"], self.open_axis)
-            self._track_handle(est, points, axis)
+            self._track_handle(est, seen, axis)
             est = derive_open_poses(est, axis)
         if not first:  # the per-step cost (the dynamic ensembles and the geometry, not the static ensemble)
             self.infer_s.append(time.perf_counter() - t0)
