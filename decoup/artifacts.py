@@ -67,9 +67,23 @@ def new_run_id() -> str:
     return dt.datetime.now().strftime("%Y%m%d-%H%M%S-") + secrets.token_hex(3)
 
 
+def tmp_path(path: Path) -> Path:
+    """A temporary name beside `path` for one writer: concurrent writers of the same file never share one."""
+    return path.with_name(f"{path.name}.{secrets.token_hex(4)}.tmp")
+
+
+def torch_save_atomic(obj: Any, path: Path) -> None:
+    """torch.save so that a reader sees the old file or the new one, never half of one (tensor caches)."""
+    import torch
+
+    tmp = tmp_path(path)
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write JSON so that a reader sees the old file or the new one, never half of one."""
-    tmp = path.with_name(f"{path.name}.{secrets.token_hex(4)}.tmp")
+    tmp = tmp_path(path)
     with open(tmp, "w") as f:
         json.dump(data, f, indent=2, sort_keys=False)
         f.flush()

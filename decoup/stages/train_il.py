@@ -26,7 +26,7 @@ import torch
 from rich.console import Console
 
 from decoup import config
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import ArtifactStore, torch_save_atomic
 from decoup.checkpoint import Checkpointer
 from decoup.errors import UserError
 from decoup.il import policy as il_policy
@@ -80,9 +80,7 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
                 reward=torch.as_tensor(reward, dtype=torch.float32), terminated=torch.as_tensor(term, dtype=torch.float32),
                 next=torch.as_tensor(nxt), episode=torch.as_tensor(ep))
     cache.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache.with_suffix(".tmp")
-    torch.save(data, tmp)
-    tmp.replace(cache)
+    torch_save_atomic(data, cache)
     return data | {"dataset": art.id}
 
 

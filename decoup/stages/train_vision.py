@@ -22,7 +22,7 @@ import torch
 from rich.console import Console
 
 from decoup import config
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import ArtifactStore, torch_save_atomic
 from decoup.progress import progress
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
 from decoup.vision.estimator import SIZES, field_slices, predict_fields
@@ -56,9 +56,7 @@ def load_frames(store: ArtifactStore, ref: str) -> dict:
                 static=torch.as_tensor(np.stack(static)), dynamic=torch.as_tensor(np.stack(dynamic)),
                 episode=torch.as_tensor(episode))
     cache.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache.with_suffix(".tmp")
-    torch.save(data, tmp)
-    tmp.replace(cache)
+    torch_save_atomic(data, cache)
     return data | {"dataset": art.id}
 
 
