@@ -6,7 +6,7 @@ shards (`collect.demos=true`) add `/action` per frame: the robot's 13-D normaliz
 observation, the reward and terminated/truncated it earned, and the robot's state vector (imitation learning's
 input); it is written just before the frame's `/object_state`, which closes a frame.
 
-Writing goes to `<name>.<pid>.tmp` (one per writer) and is renamed when the shard is finished: a shard file
+Writing goes to `<name>.<random>.tmp` (one per writer) and is renamed when the shard is finished: a shard file
 without `.tmp` is complete.
 """
 
@@ -19,6 +19,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+
+from decoup.artifacts import tmp_path
 
 FLOAT32, UINT8 = 7, 1  # foxglove.NumericType
 POINT_FIELDS = [("x", 0, FLOAT32), ("y", 4, FLOAT32), ("z", 8, FLOAT32), ("red", 12, UINT8), ("green", 13, UINT8),
@@ -105,7 +107,8 @@ class ShardWriter:
         """robot_layout: record `/action` (demonstrations) with robot state vectors of that layout."""
         from mcap.writer import Writer
 
-        self.path, self.tmp = Path(path), Path(f"{path}.{os.getpid()}.tmp")  # one per writer
+        self.path = Path(path)
+        self.tmp = tmp_path(self.path)  # one per writer
         self.fields = state_fields
         self._f = open(self.tmp, "wb")
         self.w = Writer(self._f)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from decoup.artifacts import tmp_path
 from decoup.viz.mcap_io import (
     _TIME,
     FRAME_TRANSFORM_SCHEMA,
@@ -173,7 +174,7 @@ def _markdown(meta: dict) -> str:
 
 def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """write(tmp) then rename: the final name only ever holds a complete file; a failed write leaves nothing."""
-    tmp = path.with_name(f"{path.name}.tmp")
+    tmp = tmp_path(path)
     try:
         write(tmp)
         with open(tmp, "rb") as fh:
