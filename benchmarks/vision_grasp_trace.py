@@ -41,7 +41,6 @@ def _init(cfg_dict, root):
 
     def observe_logged(pc):
         _EV.seen["points"] = int((pc["mask"][0, :, HANDLE - 6] > 0).sum())
-        _EV.seen["clear"] = float(estimator_mod.robot_distance(estimator_mod.cloud_tensor(pc))[0, 0])
         return observe(pc)
 
     def substitute_logged(state):
@@ -51,7 +50,7 @@ def _init(cfg_dict, root):
         raw = _EV.seen["raw"]
         _EV.log.append(dict(err=(out[0, hp][:3] - true).tolist(), points=_EV.seen["points"],
                             raw=(raw - true).tolist() if raw is not None else [float("nan")] * 3,
-                            spread=_EV.seen["spread"], clear=_EV.seen.get("clear"), dist=float((fingers.mean(0) - true).norm())))
+                            spread=_EV.seen["spread"], dist=float((fingers.mean(0) - true).norm())))
         return out
 
     estimator_mod.predict_fields = predict_logged

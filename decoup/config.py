@@ -119,9 +119,6 @@ class EvalConfig:
     # (the ensemble guesses ~the training mean, 12 cm short on the deepest test drawer); erring long costs
     # nothing (the joint limit stops the drawer), erring short makes the skill stop pulling early (BENCHMARKS.md).
     travel_margin: float = 0.1
-    # state=vision: metres; a cloud updates the remembered handle only while no robot point is this close to the
-    # visible handle (the fingers hide its front near the grasp; decoup/vision/estimator.py). 0 = every cloud.
-    handle_clear: float = 0.0
     il_policy: str = ""  # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
     workers: int = 1  # processes; episodes are seeded, so results do not depend on it
     record: int = 0  # record the first N episodes (seed eval.seeds[0]) as rerun .rrd + MCAP files
@@ -344,9 +341,6 @@ def validate(cfg: DictConfig) -> None:
     if cfg.eval.travel_margin < 0:
         raise UserError(f"bad value for 'eval.travel_margin': {cfg.eval.travel_margin}",
                         "use a margin in metres >= 0 (0 = the estimate as it is)")
-    if cfg.eval.handle_clear < 0:
-        raise UserError(f"bad value for 'eval.handle_clear': {cfg.eval.handle_clear}",
-                        "use a distance in metres >= 0 (0 = every cloud updates the handle)")
     if cfg.vision.train_points < 0:
         raise UserError(f"bad value for 'vision.train_points': {cfg.vision.train_points}",
                         "use a number of points per training cloud, or 0 for all")
@@ -390,7 +384,7 @@ def to_dict(cfg: DictConfig) -> dict:
 # Keys added after artifacts had been written, each with the value that behaves as before the key existed. While
 # at that value they stay out of the run and step keys, so adding an option does not orphan earlier checkpoints,
 # collections and pipeline steps. A key that changes results at every value does not belong here.
-LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0, "eval.handle_clear": 0.0}
+LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0}
 
 
 def key_dict(cfg: DictConfig) -> dict:

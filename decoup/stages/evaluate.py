@@ -155,8 +155,7 @@ class Evaluator:
         if vision:
             from decoup.stages import train_vision
 
-            self.estimator = train_vision.estimator(store, cfg.eval.vision, cfg.eval.travel_margin,
-                                                     cfg.eval.handle_clear)
+            self.estimator = train_vision.estimator(store, cfg.eval.vision, cfg.eval.travel_margin)
             driver = VisionDriver(driver, self.estimator)
         self.driver = driver
         if cfg.eval.agent == "robot" and agent != "mobile_panda":

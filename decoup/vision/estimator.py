@@ -20,7 +20,7 @@ import time
 import torch
 
 from decoup.sim.state import LAYOUT
-from decoup.vision.pointnet import HANDLE, ROBOT
+from decoup.vision.pointnet import HANDLE
 
 STATIC_GROUPS = ("static",)
 DYNAMIC_GROUPS = ("dynamic", "handle")  # a later ensemble overrides the fields it shares with an earlier one
@@ -56,15 +56,6 @@ def predict_fields(ensembles: dict, groups: tuple[str, ...], x: torch.Tensor) ->
     return out
 
 
-def robot_distance(x: torch.Tensor) -> torch.Tensor:
-    """[b, 1]: the distance (m) from the centre of each cloud's handle points to its nearest robot point
-    (inf where the cloud shows no handle or no robot)."""
-    handle, robot = x[..., HANDLE:HANDLE + 1] > 0, x[..., ROBOT] > 0
-    centre = (x[..., :3] * handle).sum(1, keepdim=True) / handle.sum(1, keepdim=True).clamp(min=1)
-    d = (x[..., :3] - centre).norm(dim=-1).masked_fill(~robot, float("inf"))
-    return d.min(dim=1, keepdim=True).values.masked_fill(~handle.any(1), float("inf"))
-
-
 def opening_direction(link_pose: torch.Tensor, open_axis: torch.Tensor) -> torch.Tensor:
     """World direction [b, 3] in which the drawer opens, from its link pose [b, 7] and `open_axis` (link frame)."""
     from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
@@ -84,15 +75,11 @@ def derive_open_poses(est: dict[str, torch.Tensor], axis: torch.Tensor) -> dict[
 
 
 class StateEstimator:
-    def __init__(self, ensembles: dict, open_axis=None, travel_margin: float = 0.0, handle_clear: float = 0.0):
+    def __init__(self, ensembles: dict, open_axis=None, travel_margin: float = 0.0):
         """Takes the ensembles for inference: they are put in eval mode with BatchNorm folded (in place).
         `open_axis`: the drawers' opening direction in their link frame (None: the static ensemble's open poses).
         `travel_margin` (m) is added to the travel estimate: erring long costs nothing (the joint limit stops the
-        drawer), erring short makes the skill stop pulling early.
-        `handle_clear` (m, 0 = off): a cloud counts as a look at the handle only while no robot point lies within
-        this distance of the visible handle points' centre. Near the grasp the fingers hide the handle's
-        robot-facing side and the estimate follows the visible back of it (+1 to +3 cm, BENCHMARKS.md); the
-        handle is then carried from the last clear look."""
+        drawer), erring short makes the skill stop pulling early."""
         for ens in ensembles.values():
             ens.eval()
             for m in ens.members:
@@ -100,7 +87,6 @@ class StateEstimator:
         self.ensembles = ensembles
         self.open_axis = None if open_axis is None else torch.as_tensor(open_axis, dtype=torch.float32)
         self.travel_margin = float(travel_margin)
-        self.handle_clear = float(handle_clear)
         self.slices = LAYOUT.slices
         self.last: dict[str, torch.Tensor] | None = None
         self.static_est: dict[str, torch.Tensor] | None = None
@@ -138,8 +124,6 @@ class StateEstimator:
         first = self.static_est is None
         seen = (x[..., HANDLE] > 0).any(dim=1, keepdim=True)
         handle_seen = bool(seen.all())
-        if self.handle_clear > 0:
-            seen = seen & (robot_distance(x) > self.handle_clear)
         if first or (handle_seen and not self.static_saw_handle):
             self.static_est = self._means(STATIC_GROUPS, x)
             self.static_est["travel"] = self.static_est["travel"] + self.travel_margin
