@@ -10,7 +10,7 @@ travel), `dynamic` (link_pose, handle_pose, opening), or a '+'-joined list of fi
 true handle position instead (no vision): `offset:DX/DY/DZ` (m, world frame, constant) or `noise:SIGMA` (m,
 fresh Gaussian noise per step and axis). A suffix `@AX/AY/AZ` sets the estimator's `open_axis` (the fully-open
 poses derived from the current ones, for artifacts that predate it; the procedural drawers open along -1/0/0),
-and `@AX/AY/AZ~M` also a travel margin of M (m).
+and `@AX/AY/AZ~M` also an `eval.open_margin` of M (m).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def _init(cfg_dict, root, cond):
     if "@" in cond:
         cond, axis = cond.split("@")
         axis, margin = axis.split("~") if "~" in axis else (axis, "0")
-        est.open_axis, est.travel_margin = torch.tensor([float(v) for v in axis.split("/")]), float(margin)
+        est.open_axis, est.open_margin = torch.tensor([float(v) for v in axis.split("/")]), float(margin)
     keep = fields_of(cond)
 
     def observe_some(pc):  # the estimate keeps only the fields under test; substitute() leaves the rest true

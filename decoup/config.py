@@ -115,10 +115,10 @@ class EvalConfig:
     state: str = "truth"  # truth: ground-truth object state | vision: s_o from the PointNet ensembles (ee-v, robot-v)
     policy: str = "latest"  # a policy artifact: run id, path or latest; or "oracle" (the scripted opener)
     vision: str = "latest"  # the vision artifact for state=vision
-    # state=vision: metres added to the estimated drawer travel. The travel is hidden while the drawer is closed
-    # (the ensemble guesses ~the training mean, 12 cm short on the deepest test drawer); erring long costs
-    # nothing (the joint limit stops the drawer), erring short makes the skill stop pulling early (BENCHMARKS.md).
-    travel_margin: float = 0.1
+    # state=vision: the estimated travel is raised to at least the estimated opening plus this (m). The travel is
+    # hidden while the drawer is closed (the ensemble guesses ~the training mean, 12 cm short on the deepest test
+    # drawer), and a skill that thinks the drawer fully open stops pulling; the joint limit stops it instead.
+    open_margin: float = 0.1
     il_policy: str = ""  # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
     workers: int = 1  # processes; episodes are seeded, so results do not depend on it
     record: int = 0  # record the first N episodes (seed eval.seeds[0]) as rerun .rrd + MCAP files
@@ -338,9 +338,9 @@ def validate(cfg: DictConfig) -> None:
     if cfg.vision.handle_points < 0:
         raise UserError(f"bad value for 'vision.handle_points': {cfg.vision.handle_points}",
                         "use a number of points for the handle ensemble's crop, or 0 for none")
-    if cfg.eval.travel_margin < 0:
-        raise UserError(f"bad value for 'eval.travel_margin': {cfg.eval.travel_margin}",
-                        "use a margin in metres >= 0 (0 = the estimate as it is)")
+    if cfg.eval.open_margin < 0:
+        raise UserError(f"bad value for 'eval.open_margin': {cfg.eval.open_margin}",
+                        "use a margin in metres >= 0 (0 = the travel estimate as it is)")
     if cfg.vision.train_points < 0:
         raise UserError(f"bad value for 'vision.train_points': {cfg.vision.train_points}",
                         "use a number of points per training cloud, or 0 for all")

@@ -127,4 +127,4 @@ def test_eval_errors(tmp_path):
     assert_user_error(run_cli("eval", "agent=arm", f"outputs_dir={tmp_path}"), "eval.agent")
     assert_user_error(run_cli("eval", "controller=mpc"), "eval.controller")
     assert_user_error(run_cli("eval", "robot.locked_joints=[elbow]"), "robot.locked_joints")
-    assert_user_error(run_cli("eval", "eval.travel_margin=-0.1"), "eval.travel_margin")
+    assert_user_error(run_cli("eval", "eval.open_margin=-0.1"), "eval.open_margin")

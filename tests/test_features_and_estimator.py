@@ -198,7 +198,9 @@ def test_the_handle_is_carried_with_the_drawer_through_clouds_that_show_none_of_
     assert torch.allclose(est.observe(c2)["handle_pose"], raw(c2), atol=1e-6)  # nothing seen yet: the network's
 
 
-def test_the_travel_margin_lengthens_the_travel_and_the_derived_open_poses():
+def test_the_travel_is_at_least_the_opening_plus_the_open_margin_and_the_open_poses_follow():
+    from decoup.vision.estimator import opening_direction
+
     torch.manual_seed(0)
     pts = torch.rand(1, 1200, 9)
     pts[..., 6:] = 0
@@ -206,11 +208,18 @@ def test_the_travel_margin_lengthens_the_travel_and_the_derived_open_poses():
     cloud = dict(xyz=pts[..., :3], rgb=pts[..., 3:6], mask=pts[..., 6:] > 0)
     ensembles = {"static": Ensemble(2, sum(SIZES[f] for f in STATIC), (8,), (8,), fields=STATIC),
                  "dynamic": Ensemble(2, sum(SIZES[f] for f in DYNAMIC), (8,), (8,), fields=DYNAMIC)}
-    ensembles["static"].mean[-1] = 1.0  # travel (the last static field): ~1 m, so some travel is left
-    plain = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0]).observe(cloud)
-    longer = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0], travel_margin=0.1).observe(cloud)
-    assert torch.allclose(longer["travel"], plain["travel"] + 0.1)
-    # The open poses move further out by the extra remaining travel (never negative).
-    left = lambda est: (est["travel"] - est["opening"]).clamp(min=0)[0, 0]  # noqa: E731
-    step = (longer["handle_open_pose"] - plain["handle_open_pose"])[0, :3].norm()
-    assert torch.isclose(step, left(longer) - left(plain), atol=1e-5) and float(left(longer)) > 0
+
+    def estimates(travel: float, opening: float):  # the ensembles' travel and opening (the last static / dynamic field)
+        ensembles["static"].mean[-1], ensembles["dynamic"].mean[-1] = travel, opening
+        return [StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0], open_margin=m).observe(cloud) for m in (0, 0.1)]
+
+    plain, margin = estimates(travel=1.0, opening=0.0)  # closed, the travel estimate well beyond: left as it is
+    assert torch.allclose(margin["travel"], plain["travel"]) and torch.allclose(margin["handle_open_pose"],
+                                                                                plain["handle_open_pose"])
+    plain, margin = estimates(travel=0.0, opening=0.5)  # opened past the travel estimate: travel = opening + margin
+    assert torch.allclose(plain["travel"], plain["opening"])  # margin 0: never shorter than the opening
+    assert torch.allclose(margin["travel"], margin["opening"] + 0.1)
+    # The fully-open handle lies the margin beyond the current one, along the drawer's opening direction.
+    step = margin["handle_open_pose"][:, :3] - margin["handle_pose"][:, :3]
+    axis = opening_direction(margin["link_pose"], torch.tensor([-1.0, 0.0, 0.0]))
+    assert torch.allclose(step, 0.1 * axis, atol=1e-5)

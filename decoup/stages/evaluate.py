@@ -155,7 +155,7 @@ class Evaluator:
         if vision:
             from decoup.stages import train_vision
 
-            self.estimator = train_vision.estimator(store, cfg.eval.vision, cfg.eval.travel_margin)
+            self.estimator = train_vision.estimator(store, cfg.eval.vision, cfg.eval.open_margin)
             driver = VisionDriver(driver, self.estimator)
         self.driver = driver
         if cfg.eval.agent == "robot" and agent != "mobile_panda":

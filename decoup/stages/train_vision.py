@@ -237,12 +237,12 @@ def load(store: ArtifactStore, ref: str = "latest", layout: str = LAYOUT.version
     return _load(_resolve(store, ref, layout))
 
 
-def estimator(store: ArtifactStore, ref: str = "latest", travel_margin: float = 0.0):
+def estimator(store: ArtifactStore, ref: str = "latest", open_margin: float = 0.0):
     """A StateEstimator for a vision artifact (its ensembles, and the opening direction it recorded)."""
     from decoup.vision.estimator import StateEstimator
 
     art = _resolve(store, ref, LAYOUT.version)
-    return StateEstimator(_load(art), open_axis=art.manifest.get("open_axis"), travel_margin=travel_margin)
+    return StateEstimator(_load(art), open_axis=art.manifest.get("open_axis"), open_margin=open_margin)
 
 
 def _resolve(store: ArtifactStore, ref: str, layout: str):

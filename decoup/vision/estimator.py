@@ -75,18 +75,22 @@ def derive_open_poses(est: dict[str, torch.Tensor], axis: torch.Tensor) -> dict[
 
 
 class StateEstimator:
-    def __init__(self, ensembles: dict, open_axis=None, travel_margin: float = 0.0):
+    def __init__(self, ensembles: dict, open_axis=None, open_margin: float = 0.0):
         """Takes the ensembles for inference: they are put in eval mode with BatchNorm folded (in place).
         `open_axis`: the drawers' opening direction in their link frame (None: the static ensemble's open poses).
-        `travel_margin` (m) is added to the travel estimate: erring long costs nothing (the joint limit stops the
-        drawer), erring short makes the skill stop pulling early."""
+        `open_margin` (m): the travel is taken to be at least the current opening plus this. No camera sees the
+        travel while the drawer is closed (the static ensemble guesses near the training mean, 12 cm short on the
+        deepest test drawer), and a skill told the drawer is fully open stops pulling; so the drawer is assumed
+        to open further until the joint limit stops it. While it is closed the estimate stays as it is: adding
+        the margin to it from the start shows the skill drawers deeper than any it trained on, and it missed
+        grasps it makes with the true travel (robot-v 0.667 against 0.867, BENCHMARKS.md)."""
         for ens in ensembles.values():
             ens.eval()
             for m in ens.members:
                 m.fold_batchnorm()
         self.ensembles = ensembles
         self.open_axis = None if open_axis is None else torch.as_tensor(open_axis, dtype=torch.float32)
-        self.travel_margin = float(travel_margin)
+        self.open_margin = float(open_margin)
         self.slices = LAYOUT.slices
         self.last: dict[str, torch.Tensor] | None = None
         self.static_est: dict[str, torch.Tensor] | None = None
@@ -126,9 +130,9 @@ class StateEstimator:
         handle_seen = bool(seen.all())
         if first or (handle_seen and not self.static_saw_handle):
             self.static_est = self._means(STATIC_GROUPS, x)
-            self.static_est["travel"] = self.static_est["travel"] + self.travel_margin
             self.static_saw_handle = handle_seen
         est = self.static_est | self._means(DYNAMIC_GROUPS, x)
+        est["travel"] = torch.maximum(est["travel"], est["opening"] + self.open_margin)
         if self.open_axis is not None:
             axis = opening_direction(est["link_pose"], self.open_axis)
             self._track_handle(est, seen, axis)
