@@ -24,3 +24,21 @@ def test_later_keys_change_the_keys_once_they_change_behaviour():
     assert run_key(plain) != run_key(noisy)
     assert pipeline.step_key(plain, _train_step()) != pipeline.step_key(noisy, _train_step())
     assert config.key_dict(noisy)["rl"]["handle_offset_noise"] == 0.01
+
+
+def test_budgets_and_process_counts_stay_out_of_the_run_keys_and_training_settings_do_not():
+    from decoup.stages import collect, train_il
+
+    def keys(*overrides):
+        cfg = config.load(["preset=quick", *overrides])
+        return (run_key(cfg), collect.run_key(cfg), train_il.run_key(cfg, "dataset-id"),
+                pipeline.step_key(cfg, _train_step()))
+
+    base = keys()
+    assert keys("collect.workers=2", "eval.workers=2") == base
+    # A training run resumes under a larger budget, and a locked joint only matters to the robot's evaluation.
+    same_run = keys("rl.total_steps=123", "il.steps=7", "robot.locked_joints=[right_panda_joint2]")
+    assert (same_run[0], same_run[2]) == (base[0], base[2])
+    changed = [a != b for a, b in zip(keys("rl.lr=1e-4", "collect.noise=0.2", "il.lr=1e-4"), base)]
+    assert changed == [True, True, True, True]
+    assert train_il.run_key(config.load(["preset=quick"]), "other-dataset") != base[2]
