@@ -6,6 +6,8 @@ before any stage does work.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -395,6 +397,21 @@ def key_dict(cfg: DictConfig) -> dict:
         if key in full.get(section, {}) and full[section][key] == neutral:
             del full[section][key]
     return full
+
+
+def key_sections(cfg: DictConfig, sections, drop=()) -> dict:
+    """The named sections of key_dict(cfg), less the dotted keys in `drop` (settings that change no result:
+    process counts, step budgets): what a run or step key hashes."""
+    full = key_dict(cfg)
+    for dotted in drop:
+        section, key = dotted.split(".")
+        full.get(section, {}).pop(key, None)
+    return {k: full[k] for k in sections}
+
+
+def digest(obj, length: int = 12) -> str:
+    """A short stable hash of a JSON-serializable object (keys sorted)."""
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:length]
 
 
 def outputs_dir(cfg: DictConfig) -> Path:

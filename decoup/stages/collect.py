@@ -15,7 +15,6 @@ the robot was sent, the reward and terminated/truncated that followed, and the r
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import time
@@ -62,10 +61,7 @@ class NoisyDriver:
 
 
 def run_key(cfg) -> str:
-    full = config.key_dict(cfg)
-    d = {k: full[k] for k in COLLECT_KEYS}
-    d["collect"].pop("workers")
-    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+    return config.digest(config.key_sections(cfg, COLLECT_KEYS, drop=("collect.workers",)))
 
 
 def episode_reset(cfg, e: int, n_cabinets: int) -> tuple[int, dict]:

@@ -14,7 +14,6 @@ checkpoints and complete shards (the steps run with resume=true).
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import json
 from dataclasses import dataclass, field
@@ -57,12 +56,9 @@ def derive(cfg, overrides: dict):
 
 
 def step_key(cfg, step: Step) -> str:
-    full = config.key_dict(derive(cfg, step.overrides))
-    for volatile in ("workers",):  # process counts change nothing in the results
-        for sec in ("rl", "eval", "collect"):
-            full[sec].pop(volatile, None)
-    d = dict(step=step.module, config={k: full[k] for k in step.sections}, parents=step.parents)
-    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    workers = ("rl.workers", "eval.workers", "collect.workers")  # process counts change nothing in the results
+    sections = config.key_sections(derive(cfg, step.overrides), step.sections, drop=workers)
+    return config.digest(dict(step=step.module, config=sections, parents=step.parents), 16)
 
 
 class Pipeline:

@@ -86,11 +86,9 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
 
 def run_key(cfg, dataset_id: str) -> str:
     """Runs of the same training configuration on the same dataset share checkpoints, whatever their step budget."""
-    full = config.key_dict(cfg)
-    d = {k: full[k] for k in TRAINING_KEYS}
-    d["il"].pop("steps")
+    d = config.key_sections(cfg, TRAINING_KEYS, drop=("il.steps",))
     d["il"]["dataset"] = dataset_id
-    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+    return config.digest(d)
 
 
 def work_dir(cfg, dataset_id: str) -> Path:

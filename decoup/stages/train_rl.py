@@ -13,8 +13,6 @@ learning_curve.png, and the state layout it was trained on.
 from __future__ import annotations
 
 import csv
-import hashlib
-import json
 import random
 import time
 from pathlib import Path
@@ -47,11 +45,7 @@ TRAINING_KEYS = ("seed", "device", "cabinets", "robot", "sim", "rl")  # what cha
 def run_key(cfg) -> str:
     """Runs whose training configuration matches share checkpoints, whatever their step budget, resume flag or
     the settings of other stages."""
-    full = config.key_dict(cfg)
-    d = {k: full[k] for k in TRAINING_KEYS}
-    d["rl"].pop("total_steps")
-    d["robot"].pop("locked_joints", None)
-    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+    return config.digest(config.key_sections(cfg, TRAINING_KEYS, drop=("rl.total_steps", "robot.locked_joints")))
 
 
 def updates_due(cfg, env_steps: int, demo_steps: int = 0) -> int:
