@@ -400,8 +400,8 @@ def key_dict(cfg: DictConfig) -> dict:
 
 
 def key_sections(cfg: DictConfig, sections, drop=()) -> dict:
-    """The named sections of key_dict(cfg), less the dotted keys in `drop` (settings that change no result:
-    process counts, step budgets): what a run or step key hashes."""
+    """The named sections of key_dict(cfg), less the dotted keys in `drop` (settings that change nothing the key
+    identifies: process counts, step budgets, options other stages read): what a run or step key hashes."""
     full = key_dict(cfg)
     for dotted in drop:
         section, key = dotted.split(".")

@@ -24,6 +24,7 @@ from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVel
 from mani_skill.agents.registration import register_agent
 from mani_skill.sensors.camera import CameraConfig
 
+from decoup.artifacts import tmp_path
 from decoup.sim.floating_gripper import FINGER_LIMITS, finger_pad_points, finger_state
 from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS, FINGER_JOINTS
 
@@ -65,7 +66,7 @@ def cached_text_file(stem: str, suffix: str, text: str) -> Path:
     """`text` in the cache as <stem>.<content hash><suffix>, written once and atomically."""
     out = cache_dir() / f"{stem}.{hashlib.sha256(text.encode()).hexdigest()[:12]}{suffix}"
     if not out.exists():
-        tmp = out.with_suffix(f".{os.getpid()}.tmp")
+        tmp = tmp_path(out)
         tmp.write_text(text)
         os.replace(tmp, out)
     return out
