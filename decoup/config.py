@@ -184,6 +184,7 @@ class ILConfig:
     hidden: list[int] = field(default_factory=lambda: [256, 256])  # MLP heads (policy, VAE, perturbation, Q)
     width: list[int] = field(default_factory=lambda: [64, 128, 256])  # PointNet per-point layers
     feature_dim: int = 128  # point-cloud feature size
+    points: int = 600  # of the 1200-point cloud: a random subset per training sample, every k-th point when acting
     gamma: float = 0.97  # bcq: discount
     tau: float = 0.005  # bcq: polyak rate of the target networks
     phi: float = 0.05  # bcq: the perturbation network's largest change to a generated action
@@ -343,9 +344,9 @@ def validate(cfg: DictConfig) -> None:
     if cfg.eval.open_margin < 0:
         raise UserError(f"bad value for 'eval.open_margin': {cfg.eval.open_margin}",
                         "use a margin in metres >= 0 (0 = the travel estimate as it is)")
-    if cfg.vision.train_points < 0:
-        raise UserError(f"bad value for 'vision.train_points': {cfg.vision.train_points}",
-                        "use a number of points per training cloud, or 0 for all")
+    for key, value in (("vision.train_points", cfg.vision.train_points), ("il.points", cfg.il.points)):
+        if value < 0:
+            raise UserError(f"bad value for '{key}': {value}", "use a number of points per training cloud, or 0 for all")
     if cfg.rl.gamma >= 1:
         raise UserError(f"bad value for 'rl.gamma': {cfg.rl.gamma}", "use a discount in (0, 1)")
     if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:

@@ -63,9 +63,9 @@ class BCQ(nn.Module):
         return dict(main=torch.optim.Adam(main, lr=lr), actor=torch.optim.Adam(self.actor.parameters(), lr=lr))
 
     def update(self, batch: dict, optims: dict) -> dict[str, float]:
-        """One BCQ iteration on a batch of transitions {pts, prop, action, reward, next_pts, next_prop, terminated}."""
+        """One BCQ iteration on a batch of transitions {pts, feat, action, reward, next_pts, next_feat, terminated}."""
         a = batch["action"]
-        f = self.encoder(batch["pts"], batch["prop"])
+        f = self.encoder(batch["pts"], batch["feat"])
         # VAE: reconstruct the demonstrated action; KL to N(0, I) weighted 0.5 as in the paper's code.
         mean, log_std = self.vae_enc(torch.cat([f, a], -1)).chunk(2, -1)
         std = log_std.clamp(-4, 15).exp()
@@ -74,7 +74,7 @@ class BCQ(nn.Module):
         loss_vae = ((recon - a) ** 2).mean() + 0.5 * kl
         # Critic: soft clipped double-Q target over generated, perturbed next actions.
         with torch.no_grad():
-            f2 = self.encoder(batch["next_pts"], batch["next_prop"]).repeat_interleave(self.samples, 0)
+            f2 = self.encoder(batch["next_pts"], batch["next_feat"]).repeat_interleave(self.samples, 0)
             a2 = self.perturb(self.actor_target, f2, self.decode(f2))
             t1, t2 = self.q(self.q1_target, f2, a2), self.q(self.q2_target, f2, a2)
             tq = self.lmbda * torch.minimum(t1, t2) + (1 - self.lmbda) * torch.maximum(t1, t2)
@@ -100,8 +100,8 @@ class BCQ(nn.Module):
 
     # ---- acting -------------------------------------------------------------------------------------
     @torch.no_grad()
-    def act(self, pts: torch.Tensor, prop: torch.Tensor) -> torch.Tensor:
-        f = self.encoder(pts, prop).repeat_interleave(self.samples, 0)
+    def act(self, pts: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:
+        f = self.encoder(pts, feat).repeat_interleave(self.samples, 0)
         a = self.perturb(self.actor, f, self.decode(f))
         best = self.q(self.q1, f, a).reshape(-1, self.samples).argmax(1)
         return a.reshape(-1, self.samples, ACT_DIM)[torch.arange(len(best)), best]

@@ -8,13 +8,14 @@ from torch import nn
 
 from decoup.artifacts import ArtifactStore
 from decoup.il.bcq import BCQ
-from decoup.il.models import BCPolicy, proprio
+from decoup.il.models import OBSERVATION, BCPolicy, observe, to_world_action
 from decoup.sim.pointcloud import N_POINTS
 from decoup.sim.state import ROBOT_LAYOUT
 from decoup.vision.estimator import cloud_tensor
+from decoup.vision.pointnet import strided
 
 KIND = "il-policy"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: egocentric, anchored observations and base-frame base actions (decoup/il/models.py)
 FILE = "il_policy.pt"
 BCQ_KEYS = ("gamma", "tau", "phi", "lmbda", "samples")
 
@@ -22,7 +23,7 @@ BCQ_KEYS = ("gamma", "tau", "phi", "lmbda", "samples")
 def spec(il_cfg) -> dict:
     """What rebuilds the network: the algorithm and its sizes (plain values, saved in the artifact)."""
     return dict(algo=il_cfg.algo, width=list(il_cfg.width), feature_dim=il_cfg.feature_dim, hidden=list(il_cfg.hidden),
-                **({k: il_cfg[k] for k in BCQ_KEYS} if il_cfg.algo == "bcq" else {}))
+                points=il_cfg.points, **({k: il_cfg[k] for k in BCQ_KEYS} if il_cfg.algo == "bcq" else {}))
 
 
 def build(s: dict) -> nn.Module:
@@ -33,21 +34,25 @@ def build(s: dict) -> nn.Module:
 
 class ILPolicy:
     def __init__(self, art_id: str, payload: dict, device: str = "cpu"):
-        self.id, self.algo = art_id, payload["spec"]["algo"]
+        self.id, self.algo, self.points = art_id, payload["spec"]["algo"], payload["spec"]["points"]
         self.model = build(payload["spec"]).to(device)
         self.model.load_state_dict(payload["state_dict"])
         self.model.eval()
         self.device = device
 
     def act(self, pointcloud: dict, robot_state: torch.Tensor) -> torch.Tensor:
-        """The 13-D normalized robot action [b, 13] from a sampled cloud and robot state vectors [b, 75]."""
-        return self.model.act(cloud_tensor(pointcloud).to(self.device),
-                              proprio(robot_state.float()).to(self.device)).cpu()
+        """The 13-D normalized robot action [b, 13] (world-frame base velocity, as the controller takes it) from a
+        sampled cloud and robot state vectors [b, 75]; the networks see every k-th of the anchored cloud's points
+        (about `points`; training drew random subsets of that size)."""
+        state = robot_state.float()
+        pts, feat = observe(cloud_tensor(pointcloud), state)
+        act = self.model.act(strided(pts, self.points).to(self.device), feat.to(self.device)).cpu()
+        return to_world_action(act, state)
 
 
 def load(store: ArtifactStore, ref: str = "latest", device: str = "cpu") -> ILPolicy:
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
-                        expect={"state_layout": ROBOT_LAYOUT.version, "points": N_POINTS})
+                        expect={"state_layout": ROBOT_LAYOUT.version, "points": N_POINTS, "observation": OBSERVATION})
     return ILPolicy(art.id, torch.load(art.file(FILE), weights_only=False), device)
 
 

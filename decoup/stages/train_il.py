@@ -30,7 +30,7 @@ from decoup.artifacts import ArtifactStore, torch_save_atomic
 from decoup.checkpoint import Checkpointer
 from decoup.errors import UserError
 from decoup.il import policy as il_policy
-from decoup.il.models import proprio
+from decoup.il.models import OBSERVATION, observe, to_base_action
 from decoup.processes import claim
 from decoup.progress import progress
 from decoup.sim.pointcloud import N_POINTS
@@ -40,8 +40,8 @@ TRAINING_KEYS = ("seed", "device", "il")  # with the dataset's id: what changes 
 
 
 def load_demos(store: ArtifactStore, ref: str) -> dict:
-    """A demonstration dataset as tensors (cached): pts [N, 1200, 9], prop [N, 26], action [N, 13], reward [N],
-    terminated [N], next [N] (index of the next frame of the episode; itself when terminated; -1 when the episode
+    """A demonstration dataset as tensors, as recorded (cached): pts [N, 1200, 9] (world frame), state
+    [N, ROBOT_LAYOUT.dim], action [N, 13], reward [N], terminated [N], next [N] (index of the next frame of the episode; itself when terminated; -1 when the episode
     was cut there), episode [N]."""
     from decoup.stages.collect import KIND as DATASET
     from decoup.stages.collect import SCHEMA_VERSION as DATASET_SCHEMA
@@ -55,7 +55,7 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
         raise UserError(f"incompatible dataset {art.id}: robot_state_layout is "
                         f"{art.manifest.get('robot_state_layout')!r}, expected {ROBOT_LAYOUT.version!r}",
                         "rerun 'decoup collect --demos true' with this version of decoup")
-    key = hashlib.sha256(json.dumps(art.manifest["files"], sort_keys=True).encode()).hexdigest()[:16]
+    key = hashlib.sha256(json.dumps(["v2", art.manifest["files"]], sort_keys=True).encode()).hexdigest()[:16]
     cache = store.root / "cache" / f"il-{key}.pt"
     if cache.exists():
         return torch.load(cache, weights_only=False) | {"dataset": art.id}
@@ -76,12 +76,25 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
     follows = np.r_[(ep[1:] == ep[:-1]) & (st[1:] == st[:-1] + 1), False]
     nxt = np.where(term, np.arange(n), np.where(follows, np.arange(n) + 1, -1))
     data = dict(pts=torch.as_tensor(np.stack(pts), dtype=torch.float32),
-                prop=proprio(torch.as_tensor(np.stack(state))), action=torch.as_tensor(np.stack(action)),
+                state=torch.as_tensor(np.stack(state), dtype=torch.float32), action=torch.as_tensor(np.stack(action)),
                 reward=torch.as_tensor(reward, dtype=torch.float32), terminated=torch.as_tensor(term, dtype=torch.float32),
                 next=torch.as_tensor(nxt), episode=torch.as_tensor(ep))
     cache.parent.mkdir(parents=True, exist_ok=True)
     torch_save_atomic(data, cache)
     return data | {"dataset": art.id}
+
+
+def egocentric(data: dict, chunk: int = 1024) -> dict:
+    """The demonstrations as the policy sees and acts (decoup/il/models.py): anchored base-frame clouds, features,
+    base-frame actions. In chunks, so that a large dataset needs no second copy of its clouds."""
+    n = len(data["action"])
+    pts, feat = torch.empty_like(data["pts"]), []
+    for s in range(0, n, chunk):
+        p, f = observe(data["pts"][s:s + chunk], data["state"][s:s + chunk])
+        pts[s:s + chunk] = p
+        feat.append(f)
+    return {k: v for k, v in data.items() if k != "state"} | dict(
+        pts=pts, feat=torch.cat(feat), action=to_base_action(data["action"], data["state"]))
 
 
 def run_key(cfg, dataset_id: str) -> str:
@@ -99,13 +112,14 @@ class Trainer:
     """One BC or BCQ run: network, optimizers, step count, loss log; saves and restores itself."""
 
     def __init__(self, cfg, data: dict, work: Path):
-        self.cfg, self.data = cfg, data
+        self.cfg, self.data = cfg, egocentric(data)
+        data = self.data
         self.device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if cfg.device == "auto"
                                    else cfg.device)
         self.model = il_policy.build(il_policy.spec(cfg.il)).to(self.device)
         enc = self.model.encoder
-        enc.mean.copy_(data["prop"].mean(0))
-        enc.std.copy_(data["prop"].std(0).nan_to_num(1.0).clamp(min=1e-3))
+        enc.mean.copy_(data["feat"].mean(0))
+        enc.std.copy_(data["feat"].std(0).nan_to_num(1.0).clamp(min=1e-3))
         self.optims = self.model.optimizers(cfg.il.lr)
         self.ckpt = Checkpointer(work / "checkpoints")
         # BCQ learns from transitions: frames whose successor is known (or that end the episode by success).
@@ -139,12 +153,20 @@ class Trainer:
     def batch(self) -> dict:
         d = self.data
         i = self.index[torch.randint(len(self.index), (self.cfg.il.batch_size,))]
-        b = dict(pts=d["pts"][i], prop=d["prop"][i], action=d["action"][i])
+        b = dict(pts=self.points(d["pts"][i]), feat=d["feat"][i], action=d["action"][i])
         if self.cfg.il.algo == "bcq":
             j = d["next"][i]
-            b |= dict(next_pts=d["pts"][j], next_prop=d["prop"][j], reward=d["reward"][i],
+            b |= dict(next_pts=self.points(d["pts"][j]), next_feat=d["feat"][j], reward=d["reward"][i],
                       terminated=d["terminated"][i])
         return {k: v.to(self.device) for k, v in b.items()}
+
+    def points(self, pts: torch.Tensor) -> torch.Tensor:
+        """A random subset of il.points points per cloud (all where il.points is 0 or >= the cloud's)."""
+        k = self.cfg.il.points
+        if not 0 < k < pts.shape[1]:
+            return pts
+        idx = torch.rand(pts.shape[:2]).argsort(1)[:, :k]
+        return torch.gather(pts, 1, idx[..., None].expand(-1, -1, pts.shape[-1]))
 
     def log(self) -> None:
         n = self.acc.pop("n")
@@ -191,7 +213,7 @@ class Trainer:
                              episodes=int(torch.unique(self.data["episode"]).numel()), wall_s=round(wall_s, 1),
                              **{k: v for k, v in (self.rows[-1] if self.rows else {}).items() if k != "step"})
             w.extra.update(algo=cfg.il.algo, state_layout=ROBOT_LAYOUT.version, points=N_POINTS,
-                           proprio=["robot_qpos", "robot_qvel"], reward_mode=cfg.sim.reward_mode,
+                           observation=OBSERVATION, reward_mode=cfg.sim.reward_mode,
                            run_key=run_key(cfg, self.data["dataset"]))
         return w.run_id
 
