@@ -95,9 +95,9 @@ def test_report_tables_figures_and_provenance(store, capsys):
     art, text = _run(s)
     table_i = _section(text, "Table I")
     # ee-s: train seeds 0.9/0.8, lengths 70/80 -> ± 12.706*0.0707/1.414; test seeds 0.8/0.6 -> 0.70 ± 1.27.
-    assert "| ee-s | 0.85 ± 0.64 | 0.70 ± 1.27 | 75.0 ± 63.5 | 105.0 ± 63.5 | 0.86 / 0.63 | 77 / 101 |" in table_i
-    assert "| robot-s | 0.60 | 0.50 | 90.0 | 120.0 | 0.83 / 0.61 | 90 / 114 |" in table_i  # one seed: no CI
-    assert "| sac-robot | — | 0.05 ± 0.64 |" in table_i
+    assert "| ee-s | 0.85 ± 0.64 | 0.70 ± 1.27 | 75.0 ± 63.5 | 105.0 ± 63.5 | 4 / 4 | 0.86 / 0.63 | 77 / 101 |" in table_i
+    assert "| robot-s | 0.60 | 0.50 | 90.0 | 120.0 | 2 / 2 | 0.83 / 0.61 | 90 / 114 |" in table_i  # one seed: no CI
+    assert "| sac-robot | — | 0.05 ± 0.64 | — | 197.5 ± 31.8 | — / 4 |" in table_i
     assert table_i.count("| robot-s |") == 1  # the ik and locked-joint runs go to the ablations
     assert ids["stale"] not in text and "0.10 ± 0.00" not in table_i  # the newer ee-s test run superseded it
     assert "| 1 | ee-s | — | 0.60 ± 1.27 |" in _section(text, "Random splits") and "0.93 / 0.59" in text

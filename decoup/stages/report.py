@@ -179,8 +179,15 @@ def table_i(results: list[Result], prov: Provenance) -> tuple[list[str], list[li
     for v in VARIANTS:
         train, test = _one(pool, variant=v, split="train"), _one(pool, variant=v, split="test")
         if train or test:
-            rows.append([v, *_split_cells(prov, f"Table I, {v}", train, test), *_paper_cells(PAPER_TABLE_I[v])])
-    return ["variant", *SPLIT_HEADER, *PAPER_HEADER], rows
+            rows.append([v, *_split_cells(prov, f"Table I, {v}", train, test), _episodes_cell(train, test),
+                         *_paper_cells(PAPER_TABLE_I[v])])
+    return ["variant", *SPLIT_HEADER, "episodes (train / test)", *PAPER_HEADER], rows
+
+
+def _episodes_cell(train: Result | None, test: Result | None) -> str:
+    """How many episodes each cell's rate counts: the newest result per cell wins, so a table can mix protocols
+    (the quick pipeline's 10 episodes beside a 3 x 100 run), and this column shows it."""
+    return " / ".join(str(r.agg.get("episodes", "?")) if r else "—" for r in (train, test))
 
 
 def section_table_i(header: list[str], rows: list[list[str]]) -> list[str]:
