@@ -27,5 +27,5 @@ vision:
   epochs: 15
 il:
   steps: 2000
-  batch_size: 32
+  batch_size: 64          # BC-robot's documented run (BENCHMARKS.md, "Baselines from demonstrations", session 9)
   checkpoint_every: 500

@@ -2,8 +2,8 @@
 
 The robot sees no ground-truth object state: what it knows of the drawer comes from its fused 1200-point cloud
 (xyz, rgb, three masks: the vision ensembles' PointNet input), beside its own joint positions and velocities and
-finger positions. Everything is egocentric, as ManiSkill-Learn's baselines observed the robot (in the mobile
-base's frame), and anchored like the vision ensembles' input:
+finger positions. Everything is egocentric (in the mobile base's frame) and anchored like the vision ensembles'
+input:
 
 - the cloud is moved into the base frame (x forward, y left; the base's x, y and yaw) and translated to its
   anchor, the centroid of the handle's points (decoup.vision.pointnet.anchor): the PointNet sees local geometry;
