@@ -41,8 +41,8 @@ TRAINING_KEYS = ("seed", "device", "il")  # with the dataset's id: what changes 
 
 def load_demos(store: ArtifactStore, ref: str) -> dict:
     """A demonstration dataset as tensors, as recorded (cached): pts [N, 1200, 9] (world frame), state
-    [N, ROBOT_LAYOUT.dim], action [N, 13], reward [N], terminated [N], next [N] (index of the next frame of the episode; itself when terminated; -1 when the episode
-    was cut there), episode [N]."""
+    [N, ROBOT_LAYOUT.dim], action [N, 13], reward [N], terminated [N], next [N] (index of the next frame of the
+    episode; itself when terminated; -1 when the episode was cut there), episode [N]."""
     from decoup.stages.collect import KIND as DATASET
     from decoup.stages.collect import SCHEMA_VERSION as DATASET_SCHEMA
     from decoup.viz.mcap_io import read_frames
@@ -86,11 +86,11 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
 
 def egocentric(data: dict, chunk: int = 1024) -> dict:
     """The demonstrations as the policy sees and acts (decoup/il/models.py): anchored base-frame clouds, features,
-    base-frame actions. In chunks, so that a large dataset needs no second copy of its clouds."""
-    n = len(data["action"])
-    pts, feat = torch.empty_like(data["pts"]), []
-    for s in range(0, n, chunk):
-        p, f = observe(data["pts"][s:s + chunk], data["state"][s:s + chunk])
+    base-frame actions. The clouds are overwritten in place, a chunk at a time: the paper preset's 1,000 episodes
+    are gigabytes of points, and a second copy would double that."""
+    pts, feat = data["pts"], []
+    for s in range(0, len(pts), chunk):
+        p, f = observe(pts[s:s + chunk], data["state"][s:s + chunk])
         pts[s:s + chunk] = p
         feat.append(f)
     return {k: v for k, v in data.items() if k != "state"} | dict(
