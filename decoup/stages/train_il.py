@@ -112,8 +112,8 @@ class Trainer:
     """One BC or BCQ run: network, optimizers, step count, loss log; saves and restores itself."""
 
     def __init__(self, cfg, data: dict, work: Path):
-        self.cfg, self.data = cfg, egocentric(data)
-        data = self.data
+        data = egocentric(data)  # rewrites the caller's clouds in place (see there)
+        self.cfg, self.data = cfg, data
         self.device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if cfg.device == "auto"
                                    else cfg.device)
         self.model = il_policy.build(il_policy.spec(cfg.il)).to(self.device)
