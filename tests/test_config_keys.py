@@ -6,7 +6,8 @@ from decoup.stages.train_rl import run_key
 
 
 def _train_step():
-    return pipeline.Step("train-rl", "train_rl", "policy", pipeline.TRAIN, {"cabinets.split": "train"})
+    return pipeline.Step("train-rl", "train_rl", "policy", pipeline.TRAIN, {"cabinets.split": "train"},
+                         unread=pipeline.TRAIN_UNREAD)
 
 
 def test_later_keys_at_their_neutral_value_leave_the_keys_as_before_they_existed():
@@ -36,9 +37,16 @@ def test_budgets_and_process_counts_stay_out_of_the_run_keys_and_training_settin
 
     base = keys()
     assert keys("collect.workers=2", "eval.workers=2") == base
-    # A training run resumes under a larger budget, and a locked joint only matters to the robot's evaluation.
-    same_run = keys("rl.total_steps=123", "il.steps=7", "robot.locked_joints=[right_panda_joint2]")
+    # A training run resumes under a larger budget or another checkpoint interval, and a locked joint only matters
+    # to the robot's evaluation.
+    same_run = keys("rl.total_steps=123", "il.steps=7", "il.checkpoint_every=9", "robot.locked_joints=[right_panda_joint2]")
     assert (same_run[0], same_run[2]) == (base[0], base[2])
+    # State-based SAC renders nothing, so the camera is no part of its keys; it is of the point-cloud data's.
+    camera = keys("robot.camera.width=32")
+    assert (camera[0], camera[3]) == (base[0], base[3]) and camera[1] != base[1]
+    # SAC learns from what its workers collect: their number is part of the run and of the pipeline's step.
+    rl_workers = keys("rl.workers=3")
+    assert rl_workers[0] != base[0] and rl_workers[3] != base[3]
     changed = [a != b for a, b in zip(keys("rl.lr=1e-4", "collect.noise=0.2", "il.lr=1e-4"), base)]
     assert changed == [True, True, True, True]
     assert train_il.run_key(config.load(["preset=quick"]), "other-dataset") != base[2]

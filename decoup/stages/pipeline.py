@@ -27,6 +27,7 @@ from decoup.artifacts import ArtifactStore, write_json_atomic
 from decoup.errors import UserError
 from decoup.stages.collect import COLLECT_KEYS
 from decoup.stages.train_rl import TRAINING_KEYS
+from decoup.stages.train_rl import UNREAD as TRAIN_UNREAD
 
 # Variant -> eval overrides (the policy is filled in per step).
 VARIANT_OVERRIDES = {
@@ -46,6 +47,7 @@ class Step:
     sections: tuple[str, ...]  # configuration sections it reads
     overrides: dict = field(default_factory=dict)  # dotted key -> value, on top of the pipeline's config
     parents: dict = field(default_factory=dict)  # artifact ids it consumes
+    unread: tuple[str, ...] = ()  # dotted keys of those sections the stage never reads
 
 
 def derive(cfg, overrides: dict):
@@ -56,8 +58,10 @@ def derive(cfg, overrides: dict):
 
 
 def step_key(cfg, step: Step) -> str:
-    workers = ("rl.workers", "eval.workers", "collect.workers")  # process counts change nothing in the results
-    sections = config.key_sections(derive(cfg, step.overrides), step.sections, drop=workers)
+    # Episodes are seeded, so these process counts change nothing in the results; rl.workers stays in: SAC learns
+    # from what its workers collect, so it changes the policy (and train-rl's run key has it too).
+    workers = ("eval.workers", "collect.workers")
+    sections = config.key_sections(derive(cfg, step.overrides), step.sections, drop=workers + step.unread)
     return config.digest(dict(step=step.module, config=sections, parents=step.parents), 16)
 
 
@@ -112,11 +116,12 @@ def run(cfg) -> int:
     p = Pipeline(cfg)
     variants, splits = list(cfg.pipeline.variants), list(cfg.pipeline.splits)
     train = dict(**{"cabinets.split": "train"})
-    policy = p.run(Step("train-rl", "train_rl", "policy", TRAIN, train | {"rl.agent": "floating_gripper"}))
+    policy = p.run(Step("train-rl", "train_rl", "policy", TRAIN, train | {"rl.agent": "floating_gripper"},
+                         unread=TRAIN_UNREAD))
     sac_robot = None
     if "sac-robot" in variants:
         sac_robot = p.run(Step("train-rl (SAC-robot)", "train_rl", "policy", TRAIN,
-                               train | {"rl.agent": "mobile_panda", "rl.demo_episodes": 0}))
+                               train | {"rl.agent": "mobile_panda", "rl.demo_episodes": 0}, unread=TRAIN_UNREAD))
     vision = None
     if any(v.endswith("-v") for v in variants):
         skill = policy if cfg.collect.skill != "oracle" else "oracle"

@@ -98,8 +98,9 @@ def egocentric(data: dict, chunk: int = 1024) -> dict:
 
 
 def run_key(cfg, dataset_id: str) -> str:
-    """Runs of the same training configuration on the same dataset share checkpoints, whatever their step budget."""
-    d = config.key_sections(cfg, TRAINING_KEYS, drop=("il.steps",))
+    """Runs of the same training configuration on the same dataset share checkpoints, whatever their step budget
+    or checkpoint interval (which also sets the loss log's: a resumed run's log may change pace, not its weights)."""
+    d = config.key_sections(cfg, TRAINING_KEYS, drop=("il.steps", "il.checkpoint_every"))
     d["il"]["dataset"] = dataset_id
     return config.digest(d)
 

@@ -40,12 +40,13 @@ LOG_FIELDS = ["env_steps", "updates", "episodes", "wall_s", "train_success", "tr
 
 UPDATE_CHUNK = 64  # updates whose batches are sampled in one call (~4 MB of batch at the default sizes)
 TRAINING_KEYS = ("seed", "device", "cabinets", "robot", "sim", "rl")  # what changes a training run
+UNREAD = ("robot.camera",)  # in those sections but unread: training observes state and renders nothing
 
 
 def run_key(cfg) -> str:
     """Runs whose training configuration matches share checkpoints, whatever their step budget, resume flag or
     the settings of other stages."""
-    return config.digest(config.key_sections(cfg, TRAINING_KEYS, drop=("rl.total_steps", "robot.locked_joints")))
+    return config.digest(config.key_sections(cfg, TRAINING_KEYS, drop=("rl.total_steps", "robot.locked_joints", *UNREAD)))
 
 
 def updates_due(cfg, env_steps: int, demo_steps: int = 0) -> int:
