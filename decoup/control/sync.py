@@ -25,6 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import N_BASE, WholeBodyController, base_motion_share
+from decoup.sim.episode import EpisodeTally
 from decoup.sim.floating_gripper import DecoupFloatingGripper as FG
 
 
@@ -225,17 +226,13 @@ class RobotTracker:
         """One episode; on_step(t, step output) after each step (recordings)."""
         t0 = time.perf_counter()
         self.reset(seed, options)
-        success, length, ret = False, 0, 0.0
+        tally = EpisodeTally()
         for t in range(max_steps):
             out = self.step()
             _, r, term, trunc, info = out
             if on_step is not None:
                 on_step(t, out)
-            ret += float(r[0])
-            length = t + 1
-            if bool(info["success"][0]):
-                success = True
+            tally.add(r, info)
             if bool(term[0]) or bool(trunc[0]):
                 break
-        return dict(success=success, length=length, ret=ret, wall_s=time.perf_counter() - t0,
-                    opening=float(info["opening_frac"][0]), **self.log.summary())
+        return dict(**tally.record(), wall_s=time.perf_counter() - t0, **self.log.summary())

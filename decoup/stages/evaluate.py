@@ -9,7 +9,8 @@ a policy artifact or the oracle.
 
 Episode i of seed s uses reset seed s * 100000 + i and cabinet i mod n of the split (target drawer drawn from
 the seed), so `eval.workers` processes give the same records as one. Artifact `results`: episodes.jsonl (one
-record per episode: seed, cabinet, success, length, return, controller metrics), eval_info.json (aggregates;
+record per episode: seed, cabinet, success, length, return, final opening, the fingers' closest approach to the
+handle and whether they grasped it, controller metrics), eval_info.json (aggregates;
 success and length with 95% confidence intervals across seeds, per-seed figures), traces.npz (robot variants:
 joint velocities and hand positions per step) and, with `eval.record=N`, recordings/ (rerun .rrd + MCAP).
 """
@@ -28,6 +29,7 @@ from decoup.artifacts import ArtifactStore
 from decoup.errors import UserError
 from decoup.progress import progress
 from decoup.sim import catalog
+from decoup.sim.episode import EpisodeTally
 from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
 from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
 
@@ -62,6 +64,8 @@ def aggregate(episodes: list[dict], seeds: list[int]) -> dict:
     out = dict(episodes=len(episodes), seeds=list(seeds), success_rate=succ, success_ci95=succ_ci,
                mean_length=length, mean_length_ci95=length_ci,
                mean_return=float(np.mean([e["ret"] for e in episodes])))
+    if "grasped" in episodes[0]:  # results written before the tally had it lack it
+        out["grasp_rate"] = float(np.mean([e["grasped"] for e in episodes]))
     numeric = [k for k, v in episodes[0].items() if isinstance(v, float) and k not in ("ret", "wall_s", "opening")]
     for k in numeric:
         vals = [e[k] for e in episodes if np.isfinite(e[k])]
@@ -193,16 +197,14 @@ class Evaluator:
         obs, info = env.reset(seed=seed, options=options)
         driver.reset()
         observe = getattr(driver, "observe", None)
-        success, length, ret = False, 0, 0.0
+        tally = EpisodeTally()
         trace = dict(qdot=[], ee_pos=[])
         for t in range(self.cfg.sim.max_episode_steps):
             if observe is not None:
                 observe(obs["pointcloud"])
             out = env.step(driver.act(env.unwrapped, obs))
             obs, r, term, trunc, info = out
-            ret += float(r[0])
-            length = t + 1
-            success |= bool(info["success"][0])
+            tally.add(r, info)
             if self.robot:
                 trace["qdot"].append(env.unwrapped.agent.robot.get_qvel()[0, :11].numpy().astype(np.float32))
                 trace["ee_pos"].append(env.unwrapped.hand_pose()[0][0].numpy().astype(np.float32))
@@ -210,7 +212,7 @@ class Evaluator:
                 rec.add(self._frame(t, out))
             if bool(term[0]) or bool(trunc[0]):
                 break
-        res = dict(success=success, length=length, ret=ret, opening=float(info["opening_frac"][0]))
+        res = tally.record()
         trace = {k: np.asarray(v, dtype=np.float32) for k, v in trace.items()}
         if self.robot:
             res["max_qdot"] = float(np.abs(trace["qdot"][:, len(BASE_JOINTS):]).max(initial=0.0))
@@ -341,7 +343,7 @@ def _print(variant, cfg, s, path) -> None:
     cols = [("success", f"{s['success_rate']:.3f}" + (f" ± {s['success_ci95']:.3f}" if np.isfinite(s['success_ci95'])
                                                       else "")),
             ("length", f"{s['mean_length']:.1f}")]
-    for key, name, fmt in (("ee_pos_err_cm", "EE err (cm)", "{:.2f}"), ("ee_rot_err_deg", "EE err (deg)", "{:.2f}"),
+    for key, name, fmt in (("grasp_rate", "grasped", "{:.2f}"), ("reach_cm", "reach (cm)", "{:.1f}"), ("ee_pos_err_cm", "EE err (cm)", "{:.2f}"), ("ee_rot_err_deg", "EE err (deg)", "{:.2f}"),
                            ("max_qdot", "max |q̇| arm", "{:.2f}"), ("share_at_vel_limit", "at limit", "{:.3f}"),
                            ("base_motion_share", "base share", "{:.2f}"), ("qp_solve_ms_p99", "QP p99 (ms)", "{:.2f}"),
                            ("vision_infer_ms", "vision (ms)", "{:.2f}")):
