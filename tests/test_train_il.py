@@ -114,3 +114,6 @@ def test_resume_continues_a_checkpoint_exactly(demos, capsys):
     assert first.manifest["run_key"] == resumed.manifest["run_key"] == straight.manifest["run_key"]
     assert resumed.manifest["metrics"]["steps"] == straight.manifest["metrics"]["steps"] == 6
     assert all(torch.equal(w_resumed[k], w_straight[k]) for k in w_straight)
+    # Publishing a finished run again trains nothing and reports the training time its checkpoint carries.
+    again, _ = train("il.steps=6", "resume=true")
+    assert again.manifest["metrics"]["wall_s"] == straight.manifest["metrics"]["wall_s"] > 0

@@ -130,13 +130,14 @@ class Trainer:
             raise UserError(f"dataset {data['dataset']} has no transitions to learn from",
                             "collect more or longer episodes (collect.episodes, collect.max_steps)")
         self.step, self.rows = 0, []
+        self.wall_s = 0.0  # training time so far, over every process that resumed the run
         self.acc: dict[str, float] = {}  # loss sums since the last log row, and their count under "n"
         self.log_every = max(1, cfg.il.checkpoint_every // 10)
 
     def save(self) -> None:
         self.ckpt.save(self.step, dict(model=self.model.state_dict(),
                                        optim={k: o.state_dict() for k, o in self.optims.items()},
-                                       step=self.step, rows=list(self.rows), acc=dict(self.acc),
+                                       step=self.step, rows=list(self.rows), acc=dict(self.acc), wall_s=self.wall_s,
                                        rng=torch.get_rng_state(),
                                        cuda_rng=torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None))
 
@@ -146,6 +147,7 @@ class Trainer:
         for k, o in self.optims.items():
             o.load_state_dict(state["optim"][k])
         self.step, self.rows, self.acc = state["step"], state["rows"], state["acc"]
+        self.wall_s = state.get("wall_s", 0.0)  # checkpoints before session 10 lack it
         torch.set_rng_state(state["rng"])
         if state["cuda_rng"] is not None:
             torch.cuda.set_rng_state_all(state["cuda_rng"])
@@ -179,9 +181,12 @@ class Trainer:
         self.model.train()
         with progress("steps") as bar:
             task = bar.add_task(f"train-il {il.algo}", total=il.steps, completed=self.step, status="")
+            last = time.perf_counter()
             while self.step < il.steps:
                 losses = self.model.update(self.batch(), self.optims)
                 self.step += 1
+                now = time.perf_counter()
+                self.wall_s, last = self.wall_s + now - last, now
                 for k, v in losses.items():
                     self.acc[k] = self.acc.get(k, 0.0) + v
                 self.acc["n"] = self.acc.get("n", 0) + 1
@@ -195,7 +200,7 @@ class Trainer:
                                            if k != "step"))
         self.model.eval()
 
-    def publish(self, store: ArtifactStore, wall_s: float) -> str:
+    def publish(self, store: ArtifactStore) -> str:
         cfg = self.cfg
         spec = il_policy.spec(cfg.il)
         with store.write(il_policy.KIND, schema_version=il_policy.SCHEMA_VERSION, config=config.to_dict(cfg),
@@ -211,7 +216,7 @@ class Trainer:
             training_losses(self.rows, w.dir / "loss_curve.png",
                             title=f"{cfg.il.algo.upper()}-robot, {len(self.data['action'])} demonstration frames")
             w.metrics.update(steps=self.step, frames=len(self.data["action"]),
-                             episodes=int(torch.unique(self.data["episode"]).numel()), wall_s=round(wall_s, 1),
+                             episodes=int(torch.unique(self.data["episode"]).numel()), wall_s=round(self.wall_s, 3),
                              **{k: v for k, v in (self.rows[-1] if self.rows else {}).items() if k != "step"})
             w.extra.update(algo=cfg.il.algo, state_layout=ROBOT_LAYOUT.version, points=N_POINTS,
                            observation=OBSERVATION, reward_mode=cfg.sim.reward_mode,
@@ -237,9 +242,8 @@ def _train(cfg, store, data, work, console) -> int:
     elif trainer.ckpt.latest() is not None:
         console.print(f"starting over (an earlier run of this configuration is in {work}; resume=true continues it)")
         trainer.ckpt.clear()
-    t0 = time.time()
     trainer.train()
-    run_id = trainer.publish(store, time.time() - t0)
+    run_id = trainer.publish(store)
     final = ", ".join(f"{k} {v:.4f}" for k, v in (trainer.rows[-1] if trainer.rows else {}).items() if k != "step")
     Console().print(f"il-policy: {store.root / il_policy.KIND / run_id}  ({cfg.il.algo}, {trainer.step} steps, "
                     f"{len(data['action'])} frames; {final})")
