@@ -17,11 +17,14 @@ ARGS = ("pipeline", "preset=smoke", "sim.max_episode_steps=20", "pipeline.varian
 
 
 def test_pipeline_resumes_after_a_kill_and_skips_what_is_up_to_date(tmp_path):
-    # Kill the first run as soon as its first artifact (the policy) is published.
+    # Kill the first run as soon as its first step (train-rl) is done: its ledger entry names the policy. (Waiting for
+    # the policy artifact alone raced the entry's write: a kill between the two makes the step run again, resuming
+    # from its last checkpoint and publishing the policy a second time.)
     proc = subprocess.Popen([*DECOUP, *ARGS, f"outputs_dir={tmp_path}"], cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
+    ledger = tmp_path / "pipeline" / "steps"
     deadline = time.time() + 300
-    while time.time() < deadline and proc.poll() is None and not ArtifactStore(tmp_path).list("policy"):
+    while time.time() < deadline and proc.poll() is None and not (ledger.is_dir() and any(ledger.glob("*.json"))):
         time.sleep(0.5)
     assert proc.poll() is None, "the pipeline ended before it could be killed"
     os.killpg(proc.pid, signal.SIGKILL)
