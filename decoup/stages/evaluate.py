@@ -343,7 +343,8 @@ def _print(variant, cfg, s, path) -> None:
     cols = [("success", f"{s['success_rate']:.3f}" + (f" ± {s['success_ci95']:.3f}" if np.isfinite(s['success_ci95'])
                                                       else "")),
             ("length", f"{s['mean_length']:.1f}")]
-    for key, name, fmt in (("grasp_rate", "grasped", "{:.2f}"), ("reach_cm", "reach (cm)", "{:.1f}"), ("ee_pos_err_cm", "EE err (cm)", "{:.2f}"), ("ee_rot_err_deg", "EE err (deg)", "{:.2f}"),
+    for key, name, fmt in (("grasp_rate", "grasped", "{:.2f}"), ("reach_cm", "reach (cm)", "{:.1f}"),
+                           ("ee_pos_err_cm", "EE err (cm)", "{:.2f}"), ("ee_rot_err_deg", "EE err (deg)", "{:.2f}"),
                            ("max_qdot", "max |q̇| arm", "{:.2f}"), ("share_at_vel_limit", "at limit", "{:.3f}"),
                            ("base_motion_share", "base share", "{:.2f}"), ("qp_solve_ms_p99", "QP p99 (ms)", "{:.2f}"),
                            ("vision_infer_ms", "vision (ms)", "{:.2f}")):

@@ -46,7 +46,8 @@ UNREAD = ("robot.camera",)  # in those sections but unread: training observes st
 def run_key(cfg) -> str:
     """Runs whose training configuration matches share checkpoints, whatever their step budget, resume flag or
     the settings of other stages."""
-    return config.digest(config.key_sections(cfg, TRAINING_KEYS, drop=("rl.total_steps", "robot.locked_joints", *UNREAD)))
+    drop = ("rl.total_steps", "robot.locked_joints", *UNREAD)
+    return config.digest(config.key_sections(cfg, TRAINING_KEYS, drop=drop))
 
 
 def updates_due(cfg, env_steps: int, demo_steps: int = 0) -> int:
