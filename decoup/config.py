@@ -92,8 +92,8 @@ class RLConfig:
     alpha_init: float = 0.2
     reward_shift: float = -1.0  # added to the normalized dense reward: <= 0, so success ending an episode is never worse
     # Beyond the paper: scripted-oracle episodes kept in a second buffer; each batch draws demo_ratio from it
-    # (RLPD's symmetric sampling). Their env steps count toward total_steps. 0 = the paper's pure SAC. The
-    # oracle drives the gripper only: SAC-robot (rl.agent=mobile_panda) trains without them.
+    # (RLPD's symmetric sampling). Their env steps count toward total_steps. 0 = the paper's pure SAC. For
+    # SAC-robot (rl.agent=mobile_panda) the robot performs the oracle through the whole-body QP (decoup/rl/demos.py).
     demo_episodes: int = 0
     demo_ratio: float = 0.5
     critic_layer_norm: bool = False  # LayerNorm in the Q networks (RLPD: curbs over-estimation off the data)

@@ -142,3 +142,37 @@ def test_handle_noise_moves_only_the_observed_handle_and_holds_its_offset_for_th
     assert not torch.allclose(first[0], errs[-1][1], atol=1e-4)  # drawn again at the next reset
     noisy.close()
     clean.close()
+
+
+def test_robot_demonstrations_are_the_robots_own_transitions_as_its_env_replays_them():
+    """SAC-robot's demonstrations: the oracle through the QP succeeds, and replaying the recorded 13-D actions
+    open-loop in a fresh robot env reproduces the recorded observations and rewards."""
+    from tensordict import TensorDict
+
+    from decoup.rl import demos
+    from decoup.rl.torchrl_env import DrawerEnv
+    from decoup.sim import catalog
+    from decoup.sim.state import ROBOT_LAYOUT
+
+    cfg = config.load(["preset=smoke", "rl.agent=mobile_panda"])
+    specs = catalog.select(cfg.cabinets)
+    env = DrawerEnv(cfg, agent="mobile_panda", cabinets=specs, num_envs=1)
+    try:
+        torch.manual_seed(0)
+        data = demos.record_robot(env, specs, 1, seed=5, max_steps=cfg.sim.max_episode_steps)
+        n = data.numel()
+        assert data["action"].shape == (n, 13) and data["observation"].shape == (n, ROBOT_LAYOUT.dim)
+        assert bool(data["next", "success"][-1]) and bool(data["next", "terminated"][-1])
+        assert not bool(data["next", "done"][:-1].any())
+        assert torch.equal(data["next", "observation"][:-1], data["observation"][1:])
+        assert bool((data["next", "reward"] <= 0).all())  # the training reward's shift
+        torch.manual_seed(0)  # the robot's base placement draws from torch's generator
+        env.set_seed(5)
+        td = env.reset()
+        assert torch.allclose(td["observation"], data["observation"][:1], atol=1e-5)
+        for t in range(n):
+            td = env.step(TensorDict(action=data["action"][t:t + 1], batch_size=[1]))["next"]
+            assert torch.allclose(td["observation"], data["next", "observation"][t:t + 1], atol=1e-3), t
+            assert torch.allclose(td["reward"], data["next", "reward"][t:t + 1], atol=1e-4), t
+    finally:
+        env.close()

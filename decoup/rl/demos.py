@@ -4,6 +4,10 @@ Getting the handle between the fingers by random exploration is the slow part of
 paper spent 3M env steps). With `rl.demo_episodes=N`, N oracle episodes on the training cabinets go into a
 second replay buffer, and every update draws `rl.demo_ratio` of its batch from it: RLPD's symmetric sampling
 (Ball et al., 2023). The loss stays TorchRL's SACLoss; only where the batch comes from changes.
+
+SAC-robot gets the same number of demonstrations (`record_robot`): the oracle acts on the floating gripper and the
+paper's whole-body QP turns it into the robot's 13-D action, so direct control of the robot learns from the same
+oracle motions that the decoupled skill learns from, as the robot performs them.
 """
 
 from __future__ import annotations
@@ -42,6 +46,42 @@ def record(env, episodes: int, seed: int, max_steps: int, on_episode=None) -> Te
         if on_episode is not None:
             on_episode()
     return torch.cat(parts)
+
+
+@torch.no_grad()
+def record_robot(env, cabinets, episodes: int, seed: int, max_steps: int, on_episode=None) -> TensorDict:
+    """As `record`, for the mobile Panda (`env` a DrawerEnv of agent mobile_panda): the robot's transitions while it
+    tracks the oracle through the QP (k = 10, w1 = 20, w2 = 0.1), with the env's reward shift and handle noise."""
+    from decoup.control.sync import OracleDriver, RobotTracker
+    from decoup.sim.env import make_env
+
+    float_env = make_env(env.cfg, cabinets=cabinets)
+    try:
+        tracker = RobotTracker(float_env, env.gym_env, OracleDriver(Oracle(float_env.unwrapped)))
+        parts = [_tracked_episode(env, tracker, seed + i, max_steps, on_episode) for i in range(episodes)]
+    finally:
+        float_env.close()
+    return torch.cat(parts)
+
+
+def _tracked_episode(env, tracker, seed: int, max_steps: int, on_episode) -> TensorDict:
+    obs, _ = tracker.reset(seed, {})  # both worlds draw the same cabinet from the seed
+    obs = env.noisy(obs.float(), reset_idx=torch.arange(1))
+    rows = []
+    for _ in range(max_steps):
+        nxt, r, term, trunc, info = tracker.step()
+        nxt = env.noisy(nxt.float())
+        term = term.reshape(1, 1).bool()
+        done = term | trunc.reshape(1, 1).bool()
+        rows.append(TensorDict({"observation": obs, "action": tracker.last_action.float(), "next": TensorDict(
+            observation=nxt, reward=r.reshape(1, 1).float() + env.reward_shift, done=done, terminated=term,
+            success=info["success"].reshape(1, 1).bool(), batch_size=[1])}, batch_size=[1]))
+        obs = nxt
+        if bool(done):
+            break
+    if on_episode is not None:
+        on_episode()
+    return torch.cat(rows)
 
 
 def mixed_batch(online, demos, batch_size: int, demo_ratio: float, n: int = 1) -> TensorDict:

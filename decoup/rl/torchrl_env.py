@@ -35,6 +35,7 @@ class DrawerEnv(EnvBase):
 
         n = num_envs or cfg.sim.num_envs
         super().__init__(batch_size=torch.Size([n]), device=device)
+        self.cfg = cfg
         self._env = make_env(cfg, agent=agent, obs_mode="state", cabinets=cabinets, num_envs=n)
         self.reward_shift = reward_shift
         self._next_seed: int | None = None
@@ -67,7 +68,12 @@ class DrawerEnv(EnvBase):
     def maniskill(self):
         return self._env.unwrapped
 
-    def _noisy(self, obs: torch.Tensor, reset_idx=None) -> torch.Tensor:
+    @property
+    def gym_env(self):
+        """The wrapped gymnasium env (what the whole-body tracker steps when it records robot demonstrations)."""
+        return self._env
+
+    def noisy(self, obs: torch.Tensor, reset_idx=None) -> torch.Tensor:
         offset_std, jitter_std = self.handle_noise
         if not (offset_std or jitter_std):
             return obs
@@ -79,7 +85,7 @@ class DrawerEnv(EnvBase):
         return obs
 
     def _obs_td(self, obs: torch.Tensor, success: torch.Tensor, reset_idx=None) -> TensorDict:
-        return TensorDict(observation=self._noisy(obs, reset_idx).to(self.device).float(),
+        return TensorDict(observation=self.noisy(obs, reset_idx).to(self.device).float(),
                           success=success.reshape(-1, 1).to(self.device), batch_size=self.batch_size,
                           device=self.device)
 

@@ -134,9 +134,12 @@ class Trainer:
         # The demonstrations see the handle noise training sees; the evaluations after them the true state.
         with progress("episodes") as bar, torch_threads(SIM_THREADS), \
                 self.eval_env.noisy_handles(sac.handle_noise(cfg)):
-            task = bar.add_task("oracle demos", total=n, status="")
-            data = demos.record(self.eval_env, n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
-                                on_episode=lambda: bar.advance(task))
+            task = bar.add_task("oracle demos" if cfg.rl.agent == "floating_gripper" else "oracle demos via QP", total=n, status="")
+            kw = dict(seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps, on_episode=lambda: bar.advance(task))
+            if cfg.rl.agent == "floating_gripper":
+                data = demos.record(self.eval_env, n, **kw)
+            else:  # SAC-robot: the same oracle, performed by the robot through the whole-body QP
+                data = demos.record_robot(self.eval_env, self.specs, n, **kw)
         self.demos = sac.make_demo_buffer(data.numel())
         self.demos.extend(data)
         self.counters["env_steps"] += data.numel()
@@ -199,7 +202,7 @@ class Trainer:
     # ---- the loop ------------------------------------------------------------------------------
     def train(self) -> None:
         cfg, c = self.cfg, self.counters
-        if cfg.rl.demo_episodes and self.demos is None and cfg.rl.agent == "floating_gripper":
+        if cfg.rl.demo_episodes and self.demos is None:
             self.record_demos()
         remaining = cfg.rl.total_steps - c["env_steps"]
         if remaining <= 0:
@@ -277,8 +280,6 @@ def run(cfg) -> int:
 
 def _train(cfg, store, work, console) -> int:
     trainer = Trainer(cfg, catalog.select(cfg.cabinets), work)
-    if cfg.rl.demo_episodes and cfg.rl.agent != "floating_gripper":
-        console.print("SAC-robot: no oracle demonstrations (rl.demo_episodes applies to the floating gripper only)")
     if cfg.resume and trainer.ckpt.latest() is not None:
         path = trainer.restore()
         console.print(f"resumed from {path.name}: {trainer.counters['env_steps']} env steps, "
