@@ -52,6 +52,13 @@ class _Progress(Progress):
 
     def update(self, task_id, **kwargs):
         super().update(task_id, **kwargs)
+        self._log(task_id)
+
+    def advance(self, task_id, advance: float = 1) -> None:
+        super().advance(task_id, advance)
+        self._log(task_id)
+
+    def _log(self, task_id) -> None:
         now = time.monotonic()
         if self._plain and now - self._last_log >= LOG_EVERY_S:
             self._last_log = now

@@ -78,3 +78,12 @@ def test_progress_rate_falls_back_to_the_average_for_coarse_updates():
         bar.update(task, advance=40)  # one update: rich's windowed rate has nothing to compare it with
         t = bar.tasks[0]
         assert not t.speed and 0 < rate(t) <= 40 / 0.05
+
+
+def test_progress_logs_a_status_line_on_advance_when_not_a_terminal(capsys):
+    from decoup.progress import progress
+
+    with progress("episodes") as bar:
+        task = bar.add_task("oracle demos", total=3, status="")
+        bar.advance(task)  # the first call after the start logs (the 30 s clock starts at zero)
+    assert "[oracle demos] 1/3 episodes" in capsys.readouterr().err

@@ -1,0 +1,71 @@
+"""Is one variant's success rate clearly above another's? Pools the episodes of `decoup eval` results artifacts
+(every seed), and prints a markdown row per artifact: successes / episodes, the rate with its Wilson 95% interval,
+the per-seed rates, the mean length and the arm's top speed; then, per split, Fisher's exact test of each
+artifact against the first one of that split (two-sided).
+
+    .venv/bin/python benchmarks/success_gap.py <results id> <results id> ... [--outputs outputs]
+
+A gap is called clear when the two Wilson intervals do not overlap (which implies p < 0.05 here).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from scipy.stats import fisher_exact
+
+from decoup.artifacts import ArtifactStore
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    mid = (p + z * z / (2 * n)) / (1 + z * z / n)
+    return mid - half, mid + half
+
+
+def load(store: ArtifactStore, ref: str) -> dict:
+    art = store.resolve("results", ref)
+    info = json.loads(art.file("eval_info.json").read_text())
+    eps = [json.loads(line) for line in art.file("episodes.jsonl").read_text().splitlines() if line]
+    k = sum(bool(e["success"]) for e in eps)
+    seeds = sorted({e["seed"] for e in eps})
+    per_seed = [sum(bool(e["success"]) for e in eps if e["seed"] == s) / sum(e["seed"] == s for e in eps)
+                for s in seeds]
+    return dict(id=art.id, variant=info["variant"], split=info["split"], skill=info.get("skill"), k=k, n=len(eps),
+                per_seed=per_seed, length=sum(e["length"] for e in eps) / len(eps),
+                max_qdot=max((e.get("max_qdot", float("nan")) for e in eps), default=float("nan")))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("results", nargs="+", help="results artifact ids (or paths)")
+    ap.add_argument("--outputs", default="outputs")
+    a = ap.parse_args()
+    store = ArtifactStore(a.outputs)
+    rows = [load(store, r) for r in a.results]
+    print("| variant | split | results | successes | success [Wilson 95%] | per seed | length | max arm |q̇| |")
+    print("|---|---|---|---:|---|---|---:|---:|")
+    for r in rows:
+        lo, hi = wilson(r["k"], r["n"])
+        seeds = " / ".join(f"{p:.2f}" for p in r["per_seed"])
+        print(f"| {r['variant']} | {r['split']} | `{r['id']}` | {r['k']} / {r['n']} | {r['k'] / r['n']:.3f} "
+              f"[{lo:.3f}, {hi:.3f}] | {seeds} | {r['length']:.1f} | {r['max_qdot']:.2f} |")
+    print()
+    for split in dict.fromkeys(r["split"] for r in rows):
+        ref, *others = [r for r in rows if r["split"] == split]
+        for r in others:
+            _, p = fisher_exact([[ref["k"], ref["n"] - ref["k"]], [r["k"], r["n"] - r["k"]]])
+            apart = wilson(ref["k"], ref["n"])[0] > wilson(r["k"], r["n"])[1] or \
+                wilson(r["k"], r["n"])[0] > wilson(ref["k"], ref["n"])[1]
+            print(f"{split}: {ref['variant']} {ref['k'] / ref['n']:.3f} vs {r['variant']} {r['k'] / r['n']:.3f}: "
+                  f"difference {ref['k'] / ref['n'] - r['k'] / r['n']:+.3f}, Fisher p = {p:.2g}, "
+                  f"intervals {'apart' if apart else 'overlap'}")
+
+
+if __name__ == "__main__":
+    main()
