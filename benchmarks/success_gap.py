@@ -1,6 +1,7 @@
 """Is one variant's success rate clearly above another's? Pools the episodes of `decoup eval` results artifacts
 (every seed), and prints a markdown row per artifact: successes / episodes, the rate with its Wilson 95% interval,
-the per-seed rates, the mean length and the arm's top speed; then, per split, Fisher's exact test of each
+the per-seed rates, the mean length, the arm's top speed and the share of steps in which an arm joint moved faster
+than its limit (robot variants; from traces.npz); then, per split, Fisher's exact test of each
 artifact against the first one of that split (two-sided).
 
     .venv/bin/python benchmarks/success_gap.py <results id> <results id> ... [--outputs outputs]
@@ -14,6 +15,7 @@ import argparse
 import json
 import math
 
+import numpy as np
 from scipy.stats import fisher_exact
 
 from decoup.artifacts import ArtifactStore
@@ -36,7 +38,12 @@ def load(store: ArtifactStore, ref: str) -> dict:
     seeds = sorted({e["seed"] for e in eps})
     per_seed = [sum(bool(e["success"]) for e in eps if e["seed"] == s) / sum(e["seed"] == s for e in eps)
                 for s in seeds]
-    return dict(id=art.id, variant=info["variant"], split=info["split"], skill=info.get("skill"), k=k, n=len(eps),
+    over = float("nan")
+    if art.file("traces.npz").exists():
+        qdot = np.load(art.file("traces.npz"))["qdot"][:, -7:]  # the 7 arm joints follow the base's
+        limit = float(art.manifest["config"]["robot"]["arm_vel_limit"])
+        over = float((np.abs(qdot).max(axis=1) > limit).mean())
+    return dict(id=art.id, over=over, variant=info["variant"], split=info["split"], skill=info.get("skill"), k=k, n=len(eps),
                 per_seed=per_seed, length=sum(e["length"] for e in eps) / len(eps),
                 max_qdot=max((e.get("max_qdot", float("nan")) for e in eps), default=float("nan")))
 
@@ -48,13 +55,13 @@ def main() -> None:
     a = ap.parse_args()
     store = ArtifactStore(a.outputs)
     rows = [load(store, r) for r in a.results]
-    print("| variant | split | results | successes | success [Wilson 95%] | per seed | length | max arm |q̇| |")
-    print("|---|---|---|---:|---|---|---:|---:|")
+    print("| variant | split | results | successes | success [Wilson 95%] | per seed | length | max arm |q̇| | steps over the arm limit |")
+    print("|---|---|---|---:|---|---|---:|---:|---:|")
     for r in rows:
         lo, hi = wilson(r["k"], r["n"])
         seeds = " / ".join(f"{p:.2f}" for p in r["per_seed"])
         print(f"| {r['variant']} | {r['split']} | `{r['id']}` | {r['k']} / {r['n']} | {r['k'] / r['n']:.3f} "
-              f"[{lo:.3f}, {hi:.3f}] | {seeds} | {r['length']:.1f} | {r['max_qdot']:.2f} |")
+              f"[{lo:.3f}, {hi:.3f}] | {seeds} | {r['length']:.1f} | {r['max_qdot']:.2f} | {r['over']:.3f} |")
     print()
     for split in dict.fromkeys(r["split"] for r in rows):
         ref, *others = [r for r in rows if r["split"] == split]

@@ -101,10 +101,13 @@ def test_bad_options_fail_with_one_line(tmp_path, args, needle):
 
 
 def test_sac_robot_baseline_trains_and_is_evaluated_directly(tmp_path):
-    proc = _train(tmp_path, "--agent", "mobile_panda", "rl.workers=1")
+    # With one demonstration, which the robot performs through the QP (the floating gripper's runs get theirs too).
+    proc = _train(tmp_path, "--agent", "mobile_panda", "rl.workers=1", "rl.demo_episodes=1")
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "oracle demos: 1 episodes" in proc.stderr and "success 1.00" in proc.stderr
     art = ArtifactStore(tmp_path).resolve("policy")
     assert art.manifest["agent"] == "mobile_panda" and art.manifest["state_layout"] == "decoup-robot-state-v1"
+    assert art.manifest["metrics"]["demo_steps"] > 0
     ev = run_cli("eval", "preset=smoke", "--agent", "robot", f"outputs_dir={tmp_path}")
     assert ev.returncode == 0, ev.stderr[-3000:]
     res = ArtifactStore(tmp_path).resolve("results")

@@ -120,8 +120,9 @@ def run(cfg) -> int:
                          unread=TRAIN_UNREAD))
     sac_robot = None
     if "sac-robot" in variants:
-        sac_robot = p.run(Step("train-rl (SAC-robot)", "train_rl", "policy", TRAIN,
-                               train | {"rl.agent": "mobile_panda", "rl.demo_episodes": 0}, unread=TRAIN_UNREAD))
+        # The same SAC as the skill's, demonstrations included (the robot performs them through the QP).
+        sac_robot = p.run(Step("train-rl (SAC-robot)", "train_rl", "policy", TRAIN, train | {"rl.agent": "mobile_panda"},
+                               unread=TRAIN_UNREAD))
     vision = None
     if any(v.endswith("-v") for v in variants):
         skill = policy if cfg.collect.skill != "oracle" else "oracle"
