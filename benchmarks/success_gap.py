@@ -6,6 +6,9 @@ artifact against the first one of that split (two-sided).
 
     .venv/bin/python benchmarks/success_gap.py <results id> <results id> ... [--outputs outputs]
 
+An argument `id1+id2` pools several artifacts of one variant and split into one row (e.g. two training seeds'
+policies); its per-seed column then lists every artifact's evaluation seeds in turn.
+
 A gap is called clear when the two Wilson intervals do not overlap (which implies p < 0.05 here).
 """
 
@@ -30,22 +33,27 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return mid - half, mid + half
 
 
-def load(store: ArtifactStore, ref: str) -> dict:
-    art = store.resolve("results", ref)
-    info = json.loads(art.file("eval_info.json").read_text())
-    eps = [json.loads(line) for line in art.file("episodes.jsonl").read_text().splitlines() if line]
-    k = sum(bool(e["success"]) for e in eps)
-    seeds = sorted({e["seed"] for e in eps})
-    per_seed = [sum(bool(e["success"]) for e in eps if e["seed"] == s) / sum(e["seed"] == s for e in eps)
-                for s in seeds]
-    over = float("nan")
-    if art.file("traces.npz").exists():
-        qdot = np.load(art.file("traces.npz"))["qdot"][:, -7:]  # the 7 arm joints follow the base's
-        limit = float(art.manifest["config"]["robot"]["arm_vel_limit"])
-        over = float((np.abs(qdot).max(axis=1) > limit).mean())
-    return dict(id=art.id, over=over, variant=info["variant"], split=info["split"], skill=info.get("skill"), k=k, n=len(eps),
-                per_seed=per_seed, length=sum(e["length"] for e in eps) / len(eps),
-                max_qdot=max((e.get("max_qdot", float("nan")) for e in eps), default=float("nan")))
+def load(store: ArtifactStore, refs: str) -> dict:
+    """One row: the episodes of the artifacts named in `refs` ("id" or "id1+id2+..."), pooled."""
+    eps, per_seed, over, ids, infos = [], [], [], [], []
+    for ref in refs.split("+"):
+        art = store.resolve("results", ref)
+        infos.append(json.loads(art.file("eval_info.json").read_text()))
+        mine = [json.loads(line) for line in art.file("episodes.jsonl").read_text().splitlines() if line]
+        for s in sorted({e["seed"] for e in mine}):
+            per_seed.append(float(np.mean([bool(e["success"]) for e in mine if e["seed"] == s])))
+        if art.file("traces.npz").exists():
+            qdot = np.load(art.file("traces.npz"))["qdot"][:, -7:]  # the 7 arm joints follow the base's
+            over.append(np.abs(qdot).max(axis=1) > float(art.manifest["config"]["robot"]["arm_vel_limit"]))
+        eps += mine
+        ids.append(art.id)
+    if len({(i["variant"], i["split"]) for i in infos}) > 1:
+        raise SystemExit(f"{refs}: pooled artifacts must share variant and split")
+    return dict(id="+".join(ids), variant=infos[0]["variant"], split=infos[0]["split"],
+                k=sum(bool(e["success"]) for e in eps), n=len(eps), per_seed=per_seed,
+                length=float(np.mean([e["length"] for e in eps])),
+                max_qdot=max((e.get("max_qdot", float("nan")) for e in eps), default=float("nan")),
+                over=float(np.concatenate(over).mean()) if over else float("nan"))
 
 
 def main() -> None:
