@@ -61,7 +61,7 @@ def record_robot(env, cabinets, episodes: int, seed: int, max_steps: int, on_epi
         parts = [_tracked_episode(env, tracker, seed + i, max_steps, on_episode) for i in range(episodes)]
     finally:
         float_env.close()
-    return torch.cat(parts)
+    return torch.cat(parts).select(*LOSS_KEYS, ("next", "success"))  # the keys `record` keeps
 
 
 def _tracked_episode(env, tracker, seed: int, max_steps: int, on_episode) -> TensorDict:
@@ -69,15 +69,10 @@ def _tracked_episode(env, tracker, seed: int, max_steps: int, on_episode) -> Ten
     obs = env.noisy(obs.float(), reset_idx=torch.arange(1))
     rows = []
     for _ in range(max_steps):
-        nxt, r, term, trunc, info = tracker.step()
-        nxt = env.noisy(nxt.float())
-        term = term.reshape(1, 1).bool()
-        done = term | trunc.reshape(1, 1).bool()
-        rows.append(TensorDict({"observation": obs, "action": tracker.last_action.float(), "next": TensorDict(
-            observation=nxt, reward=r.reshape(1, 1).float() + env.reward_shift, done=done, terminated=term,
-            success=info["success"].reshape(1, 1).bool(), batch_size=[1])}, batch_size=[1]))
-        obs = nxt
-        if bool(done):
+        nxt = env.step_td(tracker.step())
+        rows.append(TensorDict(observation=obs, action=tracker.last_action.float(), next=nxt, batch_size=[1]))
+        obs = nxt["observation"]
+        if bool(nxt["done"]):
             break
     if on_episode is not None:
         on_episode()

@@ -106,7 +106,12 @@ class DrawerEnv(EnvBase):
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs, reward, terminated, truncated, info = self._env.step(tensordict.get("action"))
+        return self.step_td(self._env.step(tensordict.get("action")))
+
+    def step_td(self, out) -> TensorDictBase:
+        """The "next" TensorDict of a ManiSkill step's (obs, reward, terminated, truncated, info): handle noise,
+        reward shift, done flags. Also for steps taken outside `step` (the robot demonstrations' tracker)."""
+        obs, reward, terminated, truncated, info = out
         out = self._obs_td(obs, info["success"])
         term = terminated.reshape(-1, 1).to(self.device)
         trunc = truncated.reshape(-1, 1).to(self.device) & ~term

@@ -13,6 +13,7 @@ learning_curve.png, and the state layout it was trained on.
 from __future__ import annotations
 
 import csv
+import functools
 import random
 import time
 from pathlib import Path
@@ -134,12 +135,13 @@ class Trainer:
         # The demonstrations see the handle noise training sees; the evaluations after them the true state.
         with progress("episodes") as bar, torch_threads(SIM_THREADS), \
                 self.eval_env.noisy_handles(sac.handle_noise(cfg)):
-            task = bar.add_task("oracle demos" if cfg.rl.agent == "floating_gripper" else "oracle demos via QP", total=n, status="")
-            kw = dict(seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps, on_episode=lambda: bar.advance(task))
             if cfg.rl.agent == "floating_gripper":
-                data = demos.record(self.eval_env, n, **kw)
+                label, record = "oracle demos", demos.record
             else:  # SAC-robot: the same oracle, performed by the robot through the whole-body QP
-                data = demos.record_robot(self.eval_env, self.specs, n, **kw)
+                label, record = "oracle demos via QP", functools.partial(demos.record_robot, cabinets=self.specs)
+            task = bar.add_task(label, total=n, status="")
+            data = record(self.eval_env, episodes=n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
+                          on_episode=lambda: bar.advance(task))
         self.demos = sac.make_demo_buffer(data.numel())
         self.demos.extend(data)
         self.counters["env_steps"] += data.numel()
