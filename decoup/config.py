@@ -48,6 +48,9 @@ class RobotConfig:
     base_vel_limit: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5, 0.5])  # x, y (m/s), yaw (rad/s), lift (m/s)
     camera: CameraConfig = field(default_factory=CameraConfig)
     locked_joints: list[str] = field(default_factory=list)  # e.g. [right_panda_joint4]: zero velocity bounds
+    # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit). The skill's
+    # training world has (1e3, 200), a hand that contacts push around; the robot's arm-held hand is not.
+    reference_drive: list[float] = field(default_factory=lambda: [1e4, 2000.0])
 
 
 @dataclass
@@ -371,6 +374,9 @@ def validate(cfg: DictConfig) -> None:
         raise UserError(f"bad value for 'pipeline.splits': {list(cfg.pipeline.splits)}", "use [train], [test] or [train,test]")
     if cfg.eval.record < 0:
         raise UserError(f"bad value for 'eval.record': {cfg.eval.record}", "use 0 (no recordings) or more")
+    if len(cfg.robot.reference_drive) != 2 or min(cfg.robot.reference_drive) <= 0:
+        raise UserError(f"bad value for 'robot.reference_drive': {list(cfg.robot.reference_drive)}",
+                        "give 2 positive numbers: damping, force limit, e.g. robot.reference_drive=[1e4,2000]")
     if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:
         raise UserError(f"bad value for 'robot.base_vel_limit': {list(cfg.robot.base_vel_limit)}",
                         "give 4 positive limits: x, y (m/s), yaw (rad/s), lift (m/s)")

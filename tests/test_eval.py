@@ -54,11 +54,34 @@ def test_mirror_puts_the_floating_world_where_the_robot_is():
         pf, Rf = fu.hand_pose()
         pr, Rr = ru.hand_pose()
         assert torch.allclose(pf, pr, atol=1e-4) and torch.allclose(Rf, Rr, atol=1e-4)
+        hf, hr = fu.agent.hand, ru.agent.hand  # moving as it moves (PhysX's link velocities: at the same centre of mass)
+        assert float(hr.angular_velocity.norm()) > 0.1
+        assert torch.allclose(hf.linear_velocity, hr.linear_velocity, atol=2e-3)
+        assert torch.allclose(hf.angular_velocity, hr.angular_velocity, atol=2e-3)
         assert torch.allclose(fu.cabinet.get_qpos(), ru.cabinet.get_qpos())
         assert fu.control_freq == ru.control_freq  # one clock
     finally:
         fe.close()
         re.close()
+
+
+@pytest.mark.sim
+def test_the_world_the_robot_follows_has_the_stiffer_drive_and_the_skills_own_keeps_its_training_one():
+    from decoup.sim.env import make_env
+    from decoup.sim.floating_gripper import TRAIN_DRIVE
+
+    cfg = config.load(["preset=smoke", "robot.reference_drive=[5000,1000]"])
+    own, ref = make_env(cfg), make_env(cfg, reference=True)
+    try:
+        for _ in range(2):  # the agent is rebuilt at every reset on the CPU backend, in either order
+            for env, drive in ((ref, (5000.0, 1000.0)), (own, TRAIN_DRIVE)):
+                env.reset(seed=0)
+                for joint in env.unwrapped.agent.robot.active_joints[:6]:  # the virtual joints
+                    assert (float(joint.damping[0]), float(joint.force_limit[0])) == drive
+    finally:
+        own.close()
+        ref.close()
+    assert_user_error(run_cli("eval", "robot.reference_drive=[1e4]"), "robot.reference_drive")
 
 
 @pytest.mark.sim

@@ -100,7 +100,10 @@ def mirror(float_u, robot_u) -> None:
     p, R = robot_u.hand_pose()
     q6 = FG.qpos_for_pose(p, R)
     hand = robot_u.agent.hand
-    qd6 = FG.joint_velocity_for_twist(q6, hand.linear_velocity, hand.angular_velocity)
+    # PhysX reports a link's linear velocity at its centre of mass; the virtual joints move the hand's origin.
+    com_offset = (hand.pose.to_transformation_matrix()[:, :3, :3] @ hand.cmass_local_pose.p[..., None])[..., 0]
+    v_origin = hand.linear_velocity - torch.cross(hand.angular_velocity, com_offset, dim=1)
+    qd6 = FG.joint_velocity_for_twist(q6, v_origin, hand.angular_velocity)
     rq, rqd = robot_u.agent.robot.get_qpos(), robot_u.agent.robot.get_qvel()
     float_u.agent.robot.set_qpos(torch.cat([q6, rq[:, -2:]], 1))
     float_u.agent.robot.set_qvel(torch.cat([qd6, rqd[:, -2:]], 1))

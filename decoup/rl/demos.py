@@ -55,7 +55,7 @@ def record_robot(env, cabinets, episodes: int, seed: int, max_steps: int, on_epi
     from decoup.control.sync import OracleDriver, RobotTracker
     from decoup.sim.env import make_env
 
-    float_env = make_env(env.cfg, cabinets=cabinets, num_envs=1)  # the tracker drives single envs
+    float_env = make_env(env.cfg, cabinets=cabinets, num_envs=1, reference=True)  # the tracker drives single envs
     try:
         tracker = RobotTracker(float_env, env.gym_env, OracleDriver(Oracle(float_env.unwrapped)))
         parts = [_tracked_episode(env, tracker, seed + i, max_steps, on_episode) for i in range(episodes)]

@@ -76,7 +76,8 @@ class DecoupDrawerEnv(BaseEnv):
 
     def __init__(self, *args, cabinets: list[CabinetSpec] | None = None, robot_uids="decoup_floating_gripper",
                  open_extent: float = 0.9, reconfiguration_freq=None, num_envs: int = 1,
-                 camera: dict | None = None, robot_limits: dict | None = None, **kwargs):
+                 camera: dict | None = None, robot_limits: dict | None = None,
+                 floating_drive: tuple[float, float] = fg.TRAIN_DRIVE, **kwargs):
         if not cabinets:
             from decoup.sim.catalog import load_catalog
 
@@ -86,6 +87,7 @@ class DecoupDrawerEnv(BaseEnv):
         self.open_extent = open_extent
         self.camera_cfg = dict(width=64, height=64, fov_deg=60.0, shader="minimal") | (camera or {})
         self.robot_limits = dict(base=(1.0, 1.0, 1.5, 0.5), arm=np.pi) | (robot_limits or {})
+        self.floating_drive = tuple(float(v) for v in floating_drive)
         if reconfiguration_freq is None:
             reconfiguration_freq = 1 if num_envs == 1 else 0  # CPU: a new cabinet every episode
         super().__init__(*args, robot_uids=robot_uids, reconfiguration_freq=reconfiguration_freq,
@@ -114,6 +116,7 @@ class DecoupDrawerEnv(BaseEnv):
     # ---- scene ------------------------------------------------------------------------------------
     def _load_agent(self, options: dict):
         if self.robot_uids == "decoup_floating_gripper":
+            fg.DecoupFloatingGripper.drive = self.floating_drive  # every load: worlds of both kinds share a process
             super()._load_agent(options, fg.DecoupFloatingGripper.root_pose())
         else:
             from decoup.sim.mobile_panda import DecoupMobilePanda

@@ -17,7 +17,9 @@ def register() -> None:
 
 
 def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", cabinets=None, render_mode=None,
-             num_envs: int | None = None, **kwargs):
+             num_envs: int | None = None, reference: bool = False, **kwargs):
+    """`reference=True`: the floating world a robot follows (robot variants, collect, SAC-robot's demonstrations),
+    with the stiffer virtual-joint drive of `robot.reference_drive`."""
     from decoup.sim import catalog
     from decoup.sim.drawer_env import ENV_ID
 
@@ -31,4 +33,6 @@ def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", c
         open_extent=cfg.sim.open_extent, max_episode_steps=cfg.sim.max_episode_steps,
         camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader),
         robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit))
+    if reference:
+        args["floating_drive"] = tuple(cfg.robot.reference_drive)
     return gym.make(ENV_ID, **(args | kwargs))

@@ -19,6 +19,11 @@ from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.floating_panda_gripper import FloatingPandaGripper
 
 MAX_LIN_VEL = 0.5  # m/s
+# The virtual joints' velocity drive. The skill trains with TRAIN_DRIVE: contacts push its light hand around
+# (fingers closing on a handle re-centre it by up to 5 mm a step). The floating world the robot follows
+# (`reference=True` in decoup.sim.env.make_env) uses a stiffer drive, like an arm-held hand's: its next hand pose is
+# then one the robot can reach (BENCHMARKS.md, "Session 12").
+TRAIN_DRIVE = (1e3, 200.0)  # damping (N s/m, N m s/rad), force limit (N, N m)
 MAX_ANG_VEL = 1.0  # rad/s
 FINGER_LIMITS = (-0.01, 0.04)  # m; below zero squeezes thin handles
 
@@ -53,6 +58,7 @@ def rot_to_quat_wxyz(R: np.ndarray) -> list[float]:
 @register_agent()
 class DecoupFloatingGripper(FloatingPandaGripper):
     uid = "decoup_floating_gripper"
+    drive = TRAIN_DRIVE  # set by the task before loading (ManiSkill builds agents itself)
 
     @property
     def _controller_configs(self):
@@ -60,7 +66,7 @@ class DecoupFloatingGripper(FloatingPandaGripper):
             self.root_joint_names,
             lower=[-MAX_LIN_VEL] * 3 + [-MAX_ANG_VEL] * 3,
             upper=[MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3,
-            damping=1e3, force_limit=200, normalize_action=True)
+            damping=self.drive[0], force_limit=self.drive[1], normalize_action=True)
         fingers = PDJointPosControllerConfig(
             self.gripper_joint_names, lower=FINGER_LIMITS[0], upper=FINGER_LIMITS[1],
             stiffness=self.gripper_stiffness, damping=self.gripper_damping, force_limit=self.gripper_force_limit,

@@ -88,7 +88,7 @@ class ShardMaker:
         threads.for_simulation()
         self.cfg = cfg
         self.specs = catalog.select(cfg.cabinets)
-        self.fe = make_env(cfg, cabinets=self.specs)
+        self.fe = make_env(cfg, cabinets=self.specs, reference=True)
         self.re = make_env(cfg, agent="mobile_panda", obs_mode="pointcloud", cabinets=self.specs)
         if cfg.collect.skill == "oracle":
             base = OracleDriver(Oracle(self.fe))

@@ -144,7 +144,7 @@ class Evaluator:
             self.env = make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, cabinets=self.specs)
             self.float_env = None
         elif cfg.eval.agent == "robot":
-            self.float_env = make_env(cfg, cabinets=self.specs)
+            self.float_env = make_env(cfg, cabinets=self.specs, reference=True)
             self.env = make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, cabinets=self.specs)
         else:
             self.float_env = self.env = make_env(cfg, obs_mode=obs_mode, cabinets=self.specs)
@@ -314,7 +314,7 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir) -> int:
 
     summary = aggregate(episodes, list(cfg.eval.seeds))
     kind = "il-policy" if cfg.eval.il_policy else "policy"
-    parents = {} if policy_ref == "oracle" else {kind: store.resolve(kind, policy_ref, verify=False).id}
+    parents = {} if policy_ref == "oracle" else {kind: policy_ref}  # its id, also when given as a path elsewhere
     if cfg.eval.state == "vision":
         parents["vision"] = store.resolve("vision", cfg.eval.vision, verify=False).id
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
