@@ -106,6 +106,10 @@ class RLConfig:
     # errors of the vision estimate (decoup/rl/torchrl_env.py). Its evaluations see the true state. 0 = off.
     handle_offset_noise: float = 0.0
     handle_jitter_noise: float = 0.0
+    # Beyond the paper: Gaussian noise (std, normalized action units) on the floating gripper's virtual-joint
+    # commands while it trains, so that the skill copes with a hand a few mm from where it sent it, as the robot
+    # following it will put it (decoup/rl/torchrl_env.py). Its evaluations run clean. 0 = off.
+    execution_noise: float = 0.0
     workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
     eval_episodes: int = 10
@@ -355,6 +359,9 @@ def validate(cfg: DictConfig) -> None:
     if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:
         raise UserError(f"bad value for 'rl.demo_episodes' ({cfg.rl.demo_episodes}) or 'rl.demo_ratio' "
                         f"({cfg.rl.demo_ratio})", "use demo_episodes >= 0 and a demo_ratio in [0, 1)")
+    if not cfg.rl.execution_noise >= 0:
+        raise UserError(f"bad value for 'rl.execution_noise': {cfg.rl.execution_noise}",
+                        "use a standard deviation >= 0 (normalized action units, e.g. 0.1)")
     for key in ("handle_offset_noise", "handle_jitter_noise"):
         if not cfg.rl[key] >= 0:
             raise UserError(f"bad value for 'rl.{key}': {cfg.rl[key]}", "use a standard deviation >= 0 (m)")
@@ -393,7 +400,7 @@ def to_dict(cfg: DictConfig) -> dict:
 # Keys added after artifacts had been written, each with the value that behaves as before the key existed. While
 # at that value they stay out of the run and step keys, so adding an option does not orphan earlier checkpoints,
 # collections and pipeline steps. A key that changes results at every value does not belong here.
-LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0}
+LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0, "rl.execution_noise": 0.0}
 
 
 def key_dict(cfg: DictConfig) -> dict:

@@ -95,6 +95,7 @@ def test_seeded_runs_repeat(tmp_path):
     (["rl.demo_ratio=1.5"], "rl.demo_ratio"),
     (["rl.demo_episodes=-1"], "rl.demo_episodes"),
     (["rl.handle_offset_noise=-0.01"], "rl.handle_offset_noise"),
+    (["rl.execution_noise=-0.1"], "rl.execution_noise"),
 ])
 def test_bad_options_fail_with_one_line(tmp_path, args, needle):
     assert_user_error(run_cli("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)
@@ -151,6 +152,32 @@ def test_handle_noise_moves_only_the_observed_handle_and_holds_its_offset_for_th
     assert not torch.allclose(first[0], errs[-1][1], atol=1e-4)  # drawn again at the next reset
     noisy.close()
     clean.close()
+
+
+def test_execution_noise_moves_the_hand_off_its_command_and_leaves_the_fingers_and_the_recorded_action():
+    from tensordict import TensorDict
+
+    from decoup.rl.torchrl_env import DrawerEnv
+    from decoup.sim import catalog
+
+    cfg = config.load(["preset=smoke"])
+    specs = catalog.select(cfg.cabinets)
+    noisy, clean = (DrawerEnv(cfg, cabinets=specs, num_envs=1, execution_noise=s) for s in (0.1, 0.0))
+    try:
+        for env in (noisy, clean):
+            env.set_seed(3)
+        tds = [env.reset() for env in (noisy, clean)]
+        assert torch.equal(tds[0]["observation"], tds[1]["observation"])
+        action = torch.zeros(1, 8)
+        action[:, -2:] = -1.0  # close the fingers
+        outs = [env.step(TensorDict(action=action.clone(), batch_size=[1])) for env in (noisy, clean)]
+        assert all(torch.equal(o["action"], action) for o in outs)  # the transition keeps the command
+        q = [env.maniskill.agent.robot.get_qpos()[0] for env in (noisy, clean)]
+        assert float((q[0][:6] - q[1][:6]).abs().max()) > 1e-3  # the hand went elsewhere (~2.5 mm a step)
+        assert torch.allclose(q[0][6:], q[1][6:], atol=1e-4)  # the fingers did not
+    finally:
+        noisy.close()
+        clean.close()
 
 
 def test_robot_demonstrations_are_the_robots_own_transitions_as_its_env_replays_them():

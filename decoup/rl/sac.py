@@ -40,7 +40,7 @@ def _env_factory(cfg, cabinets, agent, reward_shift):
     cfg = OmegaConf.create(cfg)
     device = "cuda" if cfg.sim.backend == "physx_cuda" else "cpu"  # ManiSkill's tensors stay where they are
     return DrawerEnv(cfg, agent=agent, cabinets=cabinets, reward_shift=reward_shift, device=device,
-                     handle_noise=handle_noise(cfg))
+                     handle_noise=handle_noise(cfg), execution_noise=cfg.rl.execution_noise)
 
 
 def make_train_env(cfg, cabinets):

@@ -14,6 +14,12 @@ and handle_open_pose together, as the vision estimate errs): a Gaussian offset (
 reset and held for the episode, plus fresh Gaussian jitter each step. A skill trained on it expects the ~1 cm
 errors of the vision ensembles (BENCHMARKS.md, "Vision"). Reward and success stay those of the true state. The
 draws come from torch's global generator, which train-rl checkpoints.
+
+Beyond the paper, `execution_noise` (std, in normalized action units) perturbs the floating gripper's six
+virtual-joint velocity commands each step before the simulator executes them; the transition records the commanded
+action. 0.1 moves the hand up to a few millimetres a step from where the skill sent it: the tracking error of the
+robot that will follow the skill (BENCHMARKS.md, "Session 12"). Fingers are not perturbed; SAC-robot, which
+trains on the robot itself, is not either.
 """
 
 from __future__ import annotations
@@ -30,7 +36,8 @@ from decoup.sim.state import LAYOUTS
 
 class DrawerEnv(EnvBase):
     def __init__(self, cfg, agent: str = "floating_gripper", cabinets=None, reward_shift: float = -1.0,
-                 num_envs: int | None = None, device: str = "cpu", handle_noise=(0.0, 0.0)):
+                 num_envs: int | None = None, device: str = "cpu", handle_noise=(0.0, 0.0),
+                 execution_noise: float = 0.0):
         from decoup.sim.env import make_env
 
         n = num_envs or cfg.sim.num_envs
@@ -42,6 +49,7 @@ class DrawerEnv(EnvBase):
         obs_dim = self._env.unwrapped.single_observation_space.shape[-1]
         act_dim = self._env.unwrapped.single_action_space.shape[-1]
         self.handle_noise = tuple(float(v) for v in handle_noise)
+        self.execution_noise = float(execution_noise) if agent == "floating_gripper" else 0.0  # the robot has its own
         sl = next(lay for lay in LAYOUTS.values() if lay.dim == obs_dim).slices
         self._handle_xyz = [sl[f].start + i for f in ("handle_pose", "handle_open_pose") for i in range(3)]
         self._offset = torch.zeros(n, 3)
@@ -106,7 +114,11 @@ class DrawerEnv(EnvBase):
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        return self.step_td(self._env.step(tensordict.get("action")))
+        action = tensordict.get("action")
+        if self.execution_noise:
+            action = action.clone()
+            action[:, :6] = (action[:, :6] + self.execution_noise * torch.randn_like(action[:, :6])).clamp(-1, 1)
+        return self.step_td(self._env.step(action))
 
     def step_td(self, out) -> TensorDictBase:
         """The "next" TensorDict of a ManiSkill step's (obs, reward, terminated, truncated, info): handle noise,
