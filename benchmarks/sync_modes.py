@@ -1,6 +1,7 @@
 """Where robot-s loses against ee-s: the same skill and episodes with the two worlds synchronized differently.
 
     .venv/bin/python benchmarks/sync_modes.py --policy <id> --mode open [--split train] [--seed 0] [--episodes 30]
+        [key=value ...]      # e.g. robot.reference_drive=[1e4,2000]: a stiffer floating world for the robot
 
 Modes (`closed` is the paper's and `decoup eval --agent robot`'s):
 - closed: every step the floating world takes the robot's cabinet state, hand pose and twist, and fingers;
@@ -62,11 +63,8 @@ def main():
     rows = []
     for i in range(args.episodes):
         state["t"] = 0
-        float_success = []
         record, _ = ev.episode(args.seed, i)
-        # the floating world's own success is read after the episode: its last evaluate()
-        info = fe.evaluate()
-        float_success.append(bool(info["success"][0]))
+        info = fe.evaluate()  # the floating world at the episode's end (in `open` mode its own episode)
         row = dict(episode=i, cabinet=record["cabinet"], robot_success=bool(record["success"]),
                    robot_grasped=bool(record["grasped"]), float_opening=float(info["opening_frac"][0]),
                    robot_opening=record["opening"], length=record["length"])

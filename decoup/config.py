@@ -48,9 +48,9 @@ class RobotConfig:
     base_vel_limit: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5, 0.5])  # x, y (m/s), yaw (rad/s), lift (m/s)
     camera: CameraConfig = field(default_factory=CameraConfig)
     locked_joints: list[str] = field(default_factory=list)  # e.g. [right_panda_joint4]: zero velocity bounds
-    # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit). The skill's
-    # training world has (1e3, 200), a hand that contacts push around; the robot's arm-held hand is not.
-    reference_drive: list[float] = field(default_factory=lambda: [1e4, 2000.0])
+    # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit); by default
+    # the skill's training world's. A stiffer one ([1e4, 2000]) gained nothing (BENCHMARKS.md, "Session 12").
+    reference_drive: list[float] = field(default_factory=lambda: [1e3, 200.0])
 
 
 @dataclass

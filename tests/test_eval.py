@@ -66,7 +66,7 @@ def test_mirror_puts_the_floating_world_where_the_robot_is():
 
 
 @pytest.mark.sim
-def test_the_world_the_robot_follows_has_the_stiffer_drive_and_the_skills_own_keeps_its_training_one():
+def test_the_world_the_robot_follows_has_the_reference_drive_and_the_skills_own_keeps_its_training_one():
     from decoup.sim.env import make_env
     from decoup.sim.floating_gripper import TRAIN_DRIVE
 

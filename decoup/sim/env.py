@@ -19,7 +19,7 @@ def register() -> None:
 def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", cabinets=None, render_mode=None,
              num_envs: int | None = None, reference: bool = False, **kwargs):
     """`reference=True`: the floating world a robot follows (robot variants, collect, SAC-robot's demonstrations),
-    with the stiffer virtual-joint drive of `robot.reference_drive`."""
+    with the virtual-joint drive of `robot.reference_drive`."""
     from decoup.sim import catalog
     from decoup.sim.drawer_env import ENV_ID
 

@@ -19,11 +19,10 @@ from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.floating_panda_gripper import FloatingPandaGripper
 
 MAX_LIN_VEL = 0.5  # m/s
-# The virtual joints' velocity drive. The skill trains with TRAIN_DRIVE: contacts push its light hand around
-# (fingers closing on a handle re-centre it by up to 5 mm a step). The floating world the robot follows
-# (`reference=True` in decoup.sim.env.make_env) uses a stiffer drive, like an arm-held hand's: its next hand pose is
-# then one the robot can reach (BENCHMARKS.md, "Session 12").
-TRAIN_DRIVE = (1e3, 200.0)  # damping (N s/m, N m s/rad), force limit (N, N m)
+# The virtual joints' velocity drive: damping (N s/m, N m s/rad), force limit (N, N m). The floating world a robot
+# follows may have another (`robot.reference_drive`); a stiffer one was measured and gained nothing (BENCHMARKS.md,
+# "Session 12").
+TRAIN_DRIVE = (1e3, 200.0)
 MAX_ANG_VEL = 1.0  # rad/s
 FINGER_LIMITS = (-0.01, 0.04)  # m; below zero squeezes thin handles
 
