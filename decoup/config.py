@@ -400,7 +400,8 @@ def to_dict(cfg: DictConfig) -> dict:
 # Keys added after artifacts had been written, each with the value that behaves as before the key existed. While
 # at that value they stay out of the run and step keys, so adding an option does not orphan earlier checkpoints,
 # collections and pipeline steps. A key that changes results at every value does not belong here.
-LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0, "rl.execution_noise": 0.0}
+LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0, "rl.execution_noise": 0.0,
+              "robot.reference_drive": [1e3, 200.0]}  # the floating gripper's training drive (TRAIN_DRIVE)
 
 
 def key_dict(cfg: DictConfig) -> dict:

@@ -51,3 +51,12 @@ def test_budgets_and_process_counts_stay_out_of_the_run_keys_and_training_settin
     changed = [a != b for a, b in zip(keys("rl.lr=1e-4", "collect.noise=0.2", "il.lr=1e-4"), base)]
     assert changed == [True, True, True, True]
     assert train_il.run_key(config.load(["preset=quick"]), "other-dataset") != base[2]
+
+
+def test_the_reference_drive_at_the_training_drive_is_neutral():
+    from decoup.sim.floating_gripper import TRAIN_DRIVE
+
+    assert tuple(config.LATER_KEYS["robot.reference_drive"]) == TRAIN_DRIVE
+    assert tuple(config.load([]).robot.reference_drive) == TRAIN_DRIVE
+    stiff = config.load(["robot.reference_drive=[1e4,2000]"])
+    assert config.key_dict(stiff)["robot"]["reference_drive"] == [1e4, 2000]
