@@ -48,9 +48,10 @@ class RobotConfig:
     base_vel_limit: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5, 0.5])  # x, y (m/s), yaw (rad/s), lift (m/s)
     camera: CameraConfig = field(default_factory=CameraConfig)
     locked_joints: list[str] = field(default_factory=list)  # e.g. [right_panda_joint4]: zero velocity bounds
-    # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit); by default
-    # the skill's training world's. A stiffer one ([1e4, 2000]) gained nothing (BENCHMARKS.md, "Session 12").
-    reference_drive: list[float] = field(default_factory=lambda: [1e3, 200.0])
+    # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit); empty = the
+    # drive the skill trained with (rl.floating_drive). A stiffer one than the skill's gained nothing (BENCHMARKS.md,
+    # "Session 12").
+    reference_drive: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -110,6 +111,10 @@ class RLConfig:
     # commands while it trains, so that the skill copes with a hand a few mm from where it sent it, as the robot
     # following it will put it (decoup/rl/torchrl_env.py). Its evaluations run clean. 0 = off.
     execution_noise: float = 0.0
+    # The floating gripper's virtual-joint velocity drive while the skill trains (damping N s/m, force limit N).
+    # The default is soft: closing fingers push the hand a few mm, which the arm-held hand does not allow
+    # (BENCHMARKS.md, "Session 12"); a stiffer one, e.g. [1e4,2000], trains a skill on a hand that behaves like it.
+    floating_drive: list[float] = field(default_factory=lambda: [1e3, 200.0])
     workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
     eval_episodes: int = 10
@@ -381,9 +386,11 @@ def validate(cfg: DictConfig) -> None:
         raise UserError(f"bad value for 'pipeline.splits': {list(cfg.pipeline.splits)}", "use [train], [test] or [train,test]")
     if cfg.eval.record < 0:
         raise UserError(f"bad value for 'eval.record': {cfg.eval.record}", "use 0 (no recordings) or more")
-    if len(cfg.robot.reference_drive) != 2 or min(cfg.robot.reference_drive) <= 0:
-        raise UserError(f"bad value for 'robot.reference_drive': {list(cfg.robot.reference_drive)}",
-                        "give 2 positive numbers: damping, force limit, e.g. robot.reference_drive=[1e4,2000]")
+    for key in ("robot.reference_drive", "rl.floating_drive"):
+        drive = list(OmegaConf.select(cfg, key))
+        if (drive or key == "rl.floating_drive") and (len(drive) != 2 or min(drive) <= 0):
+            raise UserError(f"bad value for '{key}': {drive}",
+                            f"give 2 positive numbers: damping, force limit, e.g. {key}=[1e4,2000]")
     if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:
         raise UserError(f"bad value for 'robot.base_vel_limit': {list(cfg.robot.base_vel_limit)}",
                         "give 4 positive limits: x, y (m/s), yaw (rad/s), lift (m/s)")
@@ -401,7 +408,8 @@ def to_dict(cfg: DictConfig) -> dict:
 # at that value they stay out of the run and step keys, so adding an option does not orphan earlier checkpoints,
 # collections and pipeline steps. A key that changes results at every value does not belong here.
 LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0, "rl.execution_noise": 0.0,
-              "robot.reference_drive": [1e3, 200.0]}  # the floating gripper's training drive (TRAIN_DRIVE)
+              "robot.reference_drive": [],
+              "rl.floating_drive": [1e3, 200.0]}  # the floating gripper's training drive (TRAIN_DRIVE)
 
 
 def key_dict(cfg: DictConfig) -> dict:

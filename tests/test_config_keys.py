@@ -53,10 +53,10 @@ def test_budgets_and_process_counts_stay_out_of_the_run_keys_and_training_settin
     assert train_il.run_key(config.load(["preset=quick"]), "other-dataset") != base[2]
 
 
-def test_the_reference_drive_at_the_training_drive_is_neutral():
+def test_the_floating_drives_at_their_defaults_are_neutral():
     from decoup.sim.floating_gripper import TRAIN_DRIVE
 
-    assert tuple(config.LATER_KEYS["robot.reference_drive"]) == TRAIN_DRIVE
-    assert tuple(config.load([]).robot.reference_drive) == TRAIN_DRIVE
-    stiff = config.load(["robot.reference_drive=[1e4,2000]"])
-    assert config.key_dict(stiff)["robot"]["reference_drive"] == [1e4, 2000]
+    assert tuple(config.LATER_KEYS["rl.floating_drive"]) == tuple(config.load([]).rl.floating_drive) == TRAIN_DRIVE
+    assert config.LATER_KEYS["robot.reference_drive"] == list(config.load([]).robot.reference_drive) == []
+    stiff = config.key_dict(config.load(["robot.reference_drive=[1e4,2000]", "rl.floating_drive=[1e4,2000]"]))
+    assert stiff["robot"]["reference_drive"] == stiff["rl"]["floating_drive"] == [1e4, 2000]

@@ -65,23 +65,16 @@ def test_mirror_puts_the_floating_world_where_the_robot_is():
         re.close()
 
 
-@pytest.mark.sim
-def test_the_world_the_robot_follows_has_the_reference_drive_and_the_skills_own_keeps_its_training_one():
-    from decoup.sim.env import make_env
+def test_the_world_the_robot_follows_has_the_skills_drive_unless_the_reference_drive_is_given():
+    from decoup.sim.env import reference_drive
     from decoup.sim.floating_gripper import TRAIN_DRIVE
 
-    cfg = config.load(["preset=smoke", "robot.reference_drive=[5000,1000]"])
-    own, ref = make_env(cfg), make_env(cfg, reference=True)
-    try:
-        for _ in range(2):  # the agent is rebuilt at every reset on the CPU backend, in either order
-            for env, drive in ((ref, (5000.0, 1000.0)), (own, TRAIN_DRIVE)):
-                env.reset(seed=0)
-                for joint in env.unwrapped.agent.robot.active_joints[:6]:  # the virtual joints
-                    assert (float(joint.damping[0]), float(joint.force_limit[0])) == drive
-    finally:
-        own.close()
-        ref.close()
+    assert reference_drive(config.load([])) == TRAIN_DRIVE  # the oracle's world: rl.floating_drive
+    assert reference_drive(config.load(["rl.floating_drive=[3000,500]"])) == (3000, 500)
+    assert reference_drive(config.load([]), (3000.0, 500.0)) == (3000, 500)  # a skill's own
+    assert reference_drive(config.load(["robot.reference_drive=[5000,1000]"]), (3000.0, 500.0)) == (5000, 1000)
     assert_user_error(run_cli("eval", "robot.reference_drive=[1e4]"), "robot.reference_drive")
+    assert_user_error(run_cli("eval", "rl.floating_drive=[]"), "rl.floating_drive")
 
 
 @pytest.mark.sim

@@ -2,6 +2,7 @@
 repeatability, bad options."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -14,6 +15,7 @@ import torch
 from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.rl import policy as policy_mod
+from decoup.sim.floating_gripper import TRAIN_DRIVE
 from decoup.sim.state import LAYOUT
 from decoup.stages.train_rl import checkpoint_dir, updates_due
 from tests.conftest import REPO, assert_user_error, run_cli
@@ -25,8 +27,14 @@ def _train(outputs, *extra, timeout=600):
     return run_cli("train-rl", "preset=smoke", f"outputs_dir={outputs}", *extra, timeout=timeout)
 
 
-def test_smoke_trains_and_writes_a_loadable_policy(tmp_path):
-    proc = _train(tmp_path)
+def _virtual_joint_drive(env) -> tuple[float, float]:
+    env.reset(seed=0)  # the agent is rebuilt at every reset on the CPU backend
+    joint = env.unwrapped.agent.robot.active_joints[0]
+    return float(joint.damping[0]), float(joint.force_limit[0])
+
+
+def test_smoke_trains_and_writes_a_loadable_policy_whose_worlds_keep_its_drive(tmp_path):
+    proc = _train(tmp_path, "rl.floating_drive=[3000,500]")
     assert proc.returncode == 0, proc.stderr[-3000:]
     store = ArtifactStore(tmp_path)
     art = store.resolve("policy")
@@ -40,6 +48,26 @@ def test_smoke_trains_and_writes_a_loadable_policy(tmp_path):
     assert act.shape == (4, 8) and bool((act.abs() <= 1).all())
     with pytest.raises(Exception, match="state_layout"):
         policy_mod.load(store, "latest", layout="decoup-state-v0")
+
+    # The skill acts in worlds with the drive it trained with, whatever the evaluation's own rl.floating_drive;
+    # robot.reference_drive overrides the world the robot follows only. Both kinds of world share one process.
+    from decoup.stages.evaluate import Evaluator
+
+    assert pol.drive == (3000.0, 500.0)
+    ee = Evaluator(config.load(["preset=smoke", "eval.agent=ee", f"outputs_dir={tmp_path}"]), tmp_path)
+    robot = Evaluator(config.load(["preset=smoke", "eval.agent=robot", f"outputs_dir={tmp_path}"]), tmp_path)
+    stiff = Evaluator(config.load(["preset=smoke", "eval.agent=robot", "robot.reference_drive=[5000,1000]",
+                                   f"outputs_dir={tmp_path}"]), tmp_path)
+    try:
+        for _ in range(2):
+            assert _virtual_joint_drive(stiff.float_env) == (5000.0, 1000.0)
+            assert _virtual_joint_drive(ee.float_env) == _virtual_joint_drive(robot.float_env) == pol.drive
+    finally:
+        for ev in (ee, robot, stiff):
+            ev.close()
+    m["config"]["rl"].pop("floating_drive")  # a skill trained before the option: the training drive
+    (art.path / "manifest.json").write_text(json.dumps(m))
+    assert policy_mod.load(store, art.id).drive == TRAIN_DRIVE
 
 
 def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):

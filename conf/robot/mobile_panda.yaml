@@ -2,8 +2,8 @@
 name: mobile_panda
 arm_vel_limit: 3.141592653589793   # rad/s
 base_vel_limit: [1.0, 1.0, 1.5, 0.5]   # x, y (m/s), yaw (rad/s), lift (m/s)
-# The floating world the robot follows: virtual-joint drive damping, force limit (as the skill's training world)
-reference_drive: [1000.0, 200.0]
+# The floating world the robot follows: virtual-joint drive damping, force limit; [] = the skill's training drive
+reference_drive: []
 camera:          # three body-mounted RGB-D cameras, as in ManiSkill1
   width: 64
   height: 64

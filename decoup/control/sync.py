@@ -2,8 +2,8 @@
 
 Clocks: both envs step at the same control rate (dt = 0.05 s); robot step t and floating step t are the same
 instant. Frames: both worlds share one world frame (cabinet at the origin, robot root at the origin, its base a
-set of joints), so poses pass between them unchanged. The floating world is built with `reference=True`: its
-virtual joints' drive is `robot.reference_drive` (by default the skill's training world's).
+set of joints), so poses pass between them unchanged. The floating world's virtual joints have the drive
+of `sim.env.reference_drive` (by default the skill's training world's).
 
 Each control step (`RobotTracker.step`):
 1. mirror the robot into the floating world: cabinet joint positions/velocities, the gripper's virtual joints

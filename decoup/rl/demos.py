@@ -53,9 +53,10 @@ def record_robot(env, cabinets, episodes: int, seed: int, max_steps: int, on_epi
     """As `record`, for the mobile Panda (`env` a DrawerEnv of agent mobile_panda): the robot's transitions while it
     tracks the oracle through the QP (k = 10, w1 = 20, w2 = 0.1), with the env's reward shift and handle noise."""
     from decoup.control.sync import OracleDriver, RobotTracker
-    from decoup.sim.env import make_env
+    from decoup.sim.env import make_env, reference_drive
 
-    float_env = make_env(env.cfg, cabinets=cabinets, num_envs=1, reference=True)  # the tracker drives single envs
+    float_env = make_env(env.cfg, cabinets=cabinets, num_envs=1,  # the tracker drives single envs
+                         floating_drive=reference_drive(env.cfg))
     try:
         tracker = RobotTracker(float_env, env.gym_env, OracleDriver(Oracle(float_env.unwrapped)))
         parts = [_tracked_episode(env, tracker, seed + i, max_steps, on_episode) for i in range(episodes)]

@@ -7,19 +7,21 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from decoup.artifacts import ArtifactStore
 from decoup.rl.sac import make_actor
+from decoup.sim.floating_gripper import TRAIN_DRIVE
 
 KIND = "policy"
 SCHEMA_VERSION = 1
 
 
 class Policy:
-    def __init__(self, payload: dict, device="cpu"):
+    def __init__(self, payload: dict, device="cpu", drive=TRAIN_DRIVE):
         self.meta = {k: v for k, v in payload.items() if k != "actor"}
         self.actor = make_actor(payload["obs_dim"], payload["act_dim"], payload["hidden"], device,
                                 features=payload.get("features", False))
         self.actor.load_state_dict(payload["actor"])
         self.actor.eval()
         self.device = device
+        self.drive = tuple(float(v) for v in drive)  # the floating gripper's virtual-joint drive it trained with
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
@@ -34,4 +36,6 @@ class Policy:
 def load(store: ArtifactStore, ref: str = "latest", layout: str | None = None, device="cpu") -> Policy:
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
                         expect={"state_layout": layout} if layout else None)
-    return Policy(torch.load(art.file("policy.pt"), weights_only=False), device)
+    rl = art.manifest.get("config", {}).get("rl", {})  # skills trained before rl.floating_drive: the training drive
+    return Policy(torch.load(art.file("policy.pt"), weights_only=False), device,
+                  drive=rl.get("floating_drive", TRAIN_DRIVE))

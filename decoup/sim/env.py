@@ -17,9 +17,9 @@ def register() -> None:
 
 
 def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", cabinets=None, render_mode=None,
-             num_envs: int | None = None, reference: bool = False, **kwargs):
-    """`reference=True`: the floating world a robot follows (robot variants, collect, SAC-robot's demonstrations),
-    with the virtual-joint drive of `robot.reference_drive`."""
+             num_envs: int | None = None, floating_drive=None, **kwargs):
+    """`floating_drive` (damping, force limit): the floating gripper's virtual-joint drive; by default
+    `rl.floating_drive`, the world a skill trains in. Worlds built for a given skill pass its own (`Policy.drive`)."""
     from decoup.sim import catalog
     from decoup.sim.drawer_env import ENV_ID
 
@@ -32,7 +32,12 @@ def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", c
         sim_backend=cfg.sim.backend, render_backend=render_device_for(cfg.sim.render_backend),
         open_extent=cfg.sim.open_extent, max_episode_steps=cfg.sim.max_episode_steps,
         camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader),
-        robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit))
-    if reference:
-        args["floating_drive"] = tuple(cfg.robot.reference_drive)
+        robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit),
+        floating_drive=tuple(floating_drive or cfg.rl.floating_drive))
     return gym.make(ENV_ID, **(args | kwargs))
+
+
+def reference_drive(cfg, skill_drive=None) -> tuple[float, float]:
+    """The drive of the floating world a robot follows (robot variants, collect, SAC-robot's demonstrations):
+    `robot.reference_drive` when given, else the skill's own training drive (the oracle's: `rl.floating_drive`)."""
+    return tuple(cfg.robot.reference_drive or skill_drive or cfg.rl.floating_drive)

@@ -20,9 +20,8 @@ from mani_skill.agents.robots.floating_panda_gripper import FloatingPandaGripper
 
 MAX_LIN_VEL = 0.5  # m/s
 MAX_ANG_VEL = 1.0  # rad/s
-# The virtual joints' velocity drive: damping (N s/m, N m s/rad), force limit (N, N m). The floating world a robot
-# follows may have another (`robot.reference_drive`); a stiffer one was measured and gained nothing (BENCHMARKS.md,
-# "Session 12").
+# The virtual joints' velocity drive by default (`rl.floating_drive`): damping (N s/m, N m s/rad), force limit (N,
+# N m). Soft: closing fingers push the hand a few mm (BENCHMARKS.md, "Session 12"). The task sets `drive` per world.
 TRAIN_DRIVE = (1e3, 200.0)
 FINGER_LIMITS = (-0.01, 0.04)  # m; below zero squeezes thin handles
 

@@ -81,19 +81,18 @@ class ShardMaker:
         from decoup.control.sync import OracleDriver, PolicyDriver, RobotTracker
         from decoup.rl import policy as policy_mod
         from decoup.sim import catalog
-        from decoup.sim.env import make_env
+        from decoup.sim.env import make_env, reference_drive
         from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
         from decoup.sim.oracle import Oracle
 
         threads.for_simulation()
         self.cfg = cfg
         self.specs = catalog.select(cfg.cabinets)
-        self.fe = make_env(cfg, cabinets=self.specs, reference=True)
+        skill = None if cfg.collect.skill == "oracle" else policy_mod.load(
+            ArtifactStore(store_root), cfg.collect.skill, layout=LAYOUT.version)
+        self.fe = make_env(cfg, cabinets=self.specs, floating_drive=reference_drive(cfg, getattr(skill, "drive", None)))
         self.re = make_env(cfg, agent="mobile_panda", obs_mode="pointcloud", cabinets=self.specs)
-        if cfg.collect.skill == "oracle":
-            base = OracleDriver(Oracle(self.fe))
-        else:
-            base = PolicyDriver(policy_mod.load(ArtifactStore(store_root), cfg.collect.skill, layout=LAYOUT.version))
+        base = OracleDriver(Oracle(self.fe)) if skill is None else PolicyDriver(skill)
         self.driver = NoisyDriver(base, cfg.collect.noise, cfg.seed)
         joints = BASE_JOINTS + ARM_JOINTS
         self.tracker = RobotTracker(self.fe, self.re, self.driver, cfg.collect.controller,

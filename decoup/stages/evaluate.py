@@ -129,7 +129,7 @@ class Evaluator:
 
     def __init__(self, cfg, store_root: Path, pointcloud: bool = False):
         from decoup.control.sync import OracleDriver, PolicyDriver, RobotTracker, VisionDriver
-        from decoup.sim.env import make_env
+        from decoup.sim.env import make_env, reference_drive
         from decoup.sim.oracle import Oracle
 
         threads.for_simulation()
@@ -140,14 +140,15 @@ class Evaluator:
         vision = cfg.eval.state == "vision"
         obs_mode = "pointcloud" if (pointcloud or vision or cfg.eval.il_policy) else "state"
         self.tracker = None
+        drive = getattr(pol, "drive", None)  # a skill acts in a world with the drive it trained with
         if agent == "mobile_panda":  # SAC-robot: the policy drives the robot's joints itself
             self.env = make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, cabinets=self.specs)
             self.float_env = None
         elif cfg.eval.agent == "robot":
-            self.float_env = make_env(cfg, cabinets=self.specs, reference=True)
+            self.float_env = make_env(cfg, cabinets=self.specs, floating_drive=reference_drive(cfg, drive))
             self.env = make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, cabinets=self.specs)
         else:
-            self.float_env = self.env = make_env(cfg, obs_mode=obs_mode, cabinets=self.specs)
+            self.float_env = self.env = make_env(cfg, obs_mode=obs_mode, cabinets=self.specs, floating_drive=drive)
         if cfg.eval.il_policy:
             from decoup.il.policy import ILDriver
 
