@@ -1,7 +1,7 @@
 """Where robot-s loses against ee-s: the same skill and episodes with the two worlds synchronized differently.
 
     .venv/bin/python benchmarks/sync_modes.py --policy <id> --mode open [--split train] [--seed 0] [--episodes 30]
-        [key=value ...]      # e.g. robot.reference_drive=[1e4,2000]: a stiffer floating world for the robot
+        [--speed 1.0] [key=value ...]      # e.g. robot.reference_drive=[1e4,2000]: a stiffer floating world for the robot
 
 Modes (`closed` is the paper's and `decoup eval --agent robot`'s):
 - closed: every step the floating world takes the robot's cabinet state, hand pose and twist, and fingers;
@@ -10,6 +10,9 @@ Modes (`closed` is the paper's and `decoup eval --agent robot`'s):
   the arm, can reproduce the floating gripper's motion and contacts; the floating world's success is the skill's
   own on the floating gripper from the robot's start pose;
 - own_twist: as closed, but the floating hand keeps the twist of its own last step instead of the robot's.
+
+`--speed s` scales the skill's six hand velocity commands (not the fingers) in the floating world the robot
+follows, look-ahead included: a slower skill for the robot to track.
 
 Prints one JSON line per episode (robot and floating-world success, grasp) and a summary.
 """
@@ -53,6 +56,7 @@ def main():
     ap.add_argument("--split", default="train")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes", type=int, default=30)
+    ap.add_argument("--speed", type=float, default=1.0)
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
     cfg = config.load(["eval.agent=robot", f"cabinets.split={args.split}", f"eval.policy={args.policy}", *args.overrides])
@@ -60,6 +64,15 @@ def main():
     sync.mirror = mirror
     ev = Evaluator(cfg, config.outputs_dir(cfg))
     fe = ev.float_env.unwrapped
+    if args.speed != 1.0:
+        act = ev.driver.act  # the tracker's driver: its steps and its look-ahead
+
+        def slowed(env, obs):
+            a = act(env, obs).clone()
+            a[:, :6] *= args.speed
+            return a
+
+        ev.driver.act = slowed
     rows = []
     for i in range(args.episodes):
         state["t"] = 0
@@ -73,7 +86,7 @@ def main():
     ev.close()
     rs = np.mean([r["robot_success"] for r in rows])
     fo = np.mean([r["float_opening"] >= 0.9 for r in rows])
-    print(json.dumps(dict(mode=args.mode, policy=args.policy, split=args.split, seed=args.seed,
+    print(json.dumps(dict(mode=args.mode, speed=args.speed, policy=args.policy, split=args.split, seed=args.seed,
                           episodes=len(rows), robot_success=float(rs), float_opened=float(fo))), file=sys.stderr)
 
 

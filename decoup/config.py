@@ -112,9 +112,9 @@ class RLConfig:
     # following it will put it (decoup/rl/torchrl_env.py). Its evaluations run clean. 0 = off.
     execution_noise: float = 0.0
     # The floating gripper's virtual-joint velocity drive while the skill trains (damping N s/m, force limit N).
-    # The default is soft: closing fingers push the hand a few mm, which the arm-held hand does not allow
-    # (BENCHMARKS.md, "Session 12"); a stiffer one, e.g. [1e4,2000], trains a skill on a hand that behaves like it.
-    floating_drive: list[float] = field(default_factory=lambda: [1e3, 200.0])
+    # Stiff, like the arm-held hand it stands for: under the soft [1e3, 200] of earlier skills closing fingers push
+    # the hand a few mm, and those skills lost more on the robot (BENCHMARKS.md, "Whole-body control", "Session 13").
+    floating_drive: list[float] = field(default_factory=lambda: [1e4, 2000.0])
     workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
     eval_episodes: int = 10
@@ -409,7 +409,7 @@ def to_dict(cfg: DictConfig) -> dict:
 # collections and pipeline steps. A key that changes results at every value does not belong here.
 LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0, "rl.execution_noise": 0.0,
               "robot.reference_drive": [],
-              "rl.floating_drive": [1e3, 200.0]}  # the floating gripper's training drive (TRAIN_DRIVE)
+              "rl.floating_drive": [1e3, 200.0]}  # the floating gripper's drive before the option (SOFT_DRIVE)
 
 
 def key_dict(cfg: DictConfig) -> dict:

@@ -15,7 +15,7 @@ import torch
 from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.rl import policy as policy_mod
-from decoup.sim.floating_gripper import TRAIN_DRIVE
+from decoup.sim.floating_gripper import SOFT_DRIVE
 from decoup.sim.state import LAYOUT
 from decoup.stages.train_rl import checkpoint_dir, updates_due
 from tests.conftest import REPO, assert_user_error, run_cli
@@ -65,9 +65,9 @@ def test_smoke_trains_and_writes_a_loadable_policy_whose_worlds_keep_its_drive(t
     finally:
         for ev in (ee, robot, stiff):
             ev.close()
-    m["config"]["rl"].pop("floating_drive")  # a skill trained before the option: the training drive
+    m["config"]["rl"].pop("floating_drive")  # a skill trained before the option: the soft drive it had
     (art.path / "manifest.json").write_text(json.dumps(m))
-    assert policy_mod.load(store, art.id).drive == TRAIN_DRIVE
+    assert policy_mod.load(store, art.id).drive == SOFT_DRIVE
 
 
 def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):

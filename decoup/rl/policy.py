@@ -7,7 +7,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from decoup.artifacts import ArtifactStore
 from decoup.rl.sac import make_actor
-from decoup.sim.floating_gripper import TRAIN_DRIVE
+from decoup.sim.floating_gripper import SOFT_DRIVE, TRAIN_DRIVE
 
 KIND = "policy"
 SCHEMA_VERSION = 1
@@ -36,6 +36,6 @@ class Policy:
 def load(store: ArtifactStore, ref: str = "latest", layout: str | None = None, device="cpu") -> Policy:
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
                         expect={"state_layout": layout} if layout else None)
-    rl = art.manifest.get("config", {}).get("rl", {})  # skills trained before rl.floating_drive: the training drive
+    rl = art.manifest.get("config", {}).get("rl", {})  # skills trained before rl.floating_drive had the soft one
     return Policy(torch.load(art.file("policy.pt"), weights_only=False), device,
-                  drive=rl.get("floating_drive", TRAIN_DRIVE))
+                  drive=rl.get("floating_drive", SOFT_DRIVE))
