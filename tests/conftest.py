@@ -16,6 +16,23 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subpro
                           timeout=timeout)
 
 
+def run_main(*args: str) -> subprocess.CompletedProcess:
+    """`decoup.cli.main.main` in this process, for commands that fail before any work: the same exit code and
+    output as `run_cli` without the ten-second start of a fresh interpreter."""
+    import contextlib
+    import io
+
+    from decoup.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
+
+
 def assert_user_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
     """Exit code 2, exactly one line on stderr, no traceback, and the line names what is wrong."""
     assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)

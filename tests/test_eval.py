@@ -11,7 +11,7 @@ from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.sim import catalog
 from decoup.stages.evaluate import aggregate, mean_ci95
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import assert_user_error, run_cli, run_main
 
 
 def test_ci95_matches_the_t_interval():
@@ -73,8 +73,8 @@ def test_the_world_the_robot_follows_has_the_skills_drive_unless_the_reference_d
     assert reference_drive(config.load(["rl.floating_drive=[3000,500]"])) == (3000, 500)
     assert reference_drive(config.load([]), (3000.0, 500.0)) == (3000, 500)  # a skill's own
     assert reference_drive(config.load(["robot.reference_drive=[5000,1000]"]), (3000.0, 500.0)) == (5000, 1000)
-    assert_user_error(run_cli("eval", "robot.reference_drive=[1e4]"), "robot.reference_drive")
-    assert_user_error(run_cli("eval", "rl.floating_drive=[]"), "rl.floating_drive")
+    assert_user_error(run_main("eval", "robot.reference_drive=[1e4]"), "robot.reference_drive")
+    assert_user_error(run_main("eval", "rl.floating_drive=[]"), "rl.floating_drive")
 
 
 @pytest.mark.sim
@@ -142,8 +142,8 @@ def test_locked_joint_never_moves_in_the_robot_episode():
 
 
 def test_eval_errors(tmp_path):
-    assert_user_error(run_cli("eval", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup train-rl")
-    assert_user_error(run_cli("eval", "agent=arm", f"outputs_dir={tmp_path}"), "eval.agent")
-    assert_user_error(run_cli("eval", "controller=mpc"), "eval.controller")
-    assert_user_error(run_cli("eval", "robot.locked_joints=[elbow]"), "robot.locked_joints")
-    assert_user_error(run_cli("eval", "eval.open_margin=-0.1"), "eval.open_margin")
+    assert_user_error(run_main("eval", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup train-rl")
+    assert_user_error(run_main("eval", "agent=arm", f"outputs_dir={tmp_path}"), "eval.agent")
+    assert_user_error(run_main("eval", "controller=mpc"), "eval.controller")
+    assert_user_error(run_main("eval", "robot.locked_joints=[elbow]"), "robot.locked_joints")
+    assert_user_error(run_main("eval", "eval.open_margin=-0.1"), "eval.open_margin")

@@ -18,7 +18,7 @@ from decoup.rl import policy as policy_mod
 from decoup.sim.floating_gripper import SOFT_DRIVE
 from decoup.sim.state import LAYOUT
 from decoup.stages.train_rl import checkpoint_dir, updates_due
-from tests.conftest import REPO, assert_user_error, run_cli
+from tests.conftest import REPO, assert_user_error, run_cli, run_main
 
 pytestmark = pytest.mark.sim
 
@@ -124,9 +124,10 @@ def test_seeded_runs_repeat(tmp_path):
     (["rl.demo_episodes=-1"], "rl.demo_episodes"),
     (["rl.handle_offset_noise=-0.01"], "rl.handle_offset_noise"),
     (["rl.execution_noise=-0.1"], "rl.execution_noise"),
+    (["rl.floating_drive=[1e4]"], "rl.floating_drive"),
 ])
 def test_bad_options_fail_with_one_line(tmp_path, args, needle):
-    assert_user_error(run_cli("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)
+    assert_user_error(run_main("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)
 
 
 def test_sac_robot_baseline_trains_and_is_evaluated_directly(tmp_path):
