@@ -20,10 +20,10 @@ from mani_skill.agents.robots.floating_panda_gripper import FloatingPandaGripper
 
 MAX_LIN_VEL = 0.5  # m/s
 MAX_ANG_VEL = 1.0  # rad/s
-# The virtual joints' velocity drive (`rl.floating_drive`): damping (N s/m, N m s/rad), force limit (N, N m). The
-# task sets `drive` per world. Until session 13 it was SOFT_DRIVE, under which closing fingers push the hand a few
-# mm, as the arm-held hand does not let them; skills trained on the stiffer one lose less on the robot (BENCHMARKS.md,
-# "Whole-body control", "Session 13"). Skills trained before the option have SOFT_DRIVE.
+# The virtual joints' velocity drive (`rl.floating_drive`): damping (N s/m, N m s/rad), force limit (N, N m); the
+# task sets `drive` per world. Skills trained before session 13 had SOFT_DRIVE: there the closing fingers push the
+# hand a few mm, which an arm-held hand does not allow. Skills trained on the stiff one lose less on the robot
+# (BENCHMARKS.md, "Whole-body control", "Session 13").
 TRAIN_DRIVE = (1e4, 2000.0)
 SOFT_DRIVE = (1e3, 200.0)
 FINGER_LIMITS = (-0.01, 0.04)  # m; below zero squeezes thin handles
