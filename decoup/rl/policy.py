@@ -7,14 +7,14 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from decoup.artifacts import ArtifactStore
 from decoup.rl.sac import make_actor
-from decoup.sim.floating_gripper import SOFT_DRIVE, TRAIN_DRIVE
+from decoup.sim.floating_gripper import SOFT_DRIVE
 
 KIND = "policy"
 SCHEMA_VERSION = 1
 
 
 class Policy:
-    def __init__(self, payload: dict, device="cpu", drive=TRAIN_DRIVE):
+    def __init__(self, payload: dict, drive, device="cpu"):
         self.meta = {k: v for k, v in payload.items() if k != "actor"}
         self.actor = make_actor(payload["obs_dim"], payload["act_dim"], payload["hidden"], device,
                                 features=payload.get("features", False))
@@ -37,5 +37,4 @@ def load(store: ArtifactStore, ref: str = "latest", layout: str | None = None, d
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
                         expect={"state_layout": layout} if layout else None)
     rl = art.manifest.get("config", {}).get("rl", {})  # skills trained before rl.floating_drive had the soft one
-    return Policy(torch.load(art.file("policy.pt"), weights_only=False), device,
-                  drive=rl.get("floating_drive", SOFT_DRIVE))
+    return Policy(torch.load(art.file("policy.pt"), weights_only=False), rl.get("floating_drive", SOFT_DRIVE), device)
