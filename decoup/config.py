@@ -52,6 +52,10 @@ class RobotConfig:
     # drive the skill trained with (rl.floating_drive). A stiffer one than the skill's gained nothing (BENCHMARKS.md,
     # "Session 12").
     reference_drive: list[float] = field(default_factory=list)
+    # The hand pose the robot tracks each step: commanded (where the skill's step drives the floating hand) or
+    # reached (where it got to: the paper's x_h,t+dt read literally). They differ where the floating hand presses
+    # on something; tracking the reached pose loses that push (decoup/control/sync.py, BENCHMARKS.md "Session 14").
+    track: str = "commanded"
 
 
 @dataclass
@@ -251,6 +255,7 @@ CHOICES = {
     "eval.agent": ("ee", "robot"),
     "eval.state": ("truth", "vision"),
     "eval.controller": ("qp", "qp_uniform", "ik"),
+    "robot.track": ("commanded", "reached"),
     "collect.controller": ("qp", "qp_uniform", "ik"),
     "il.algo": ("bc", "bcq"),
 }
@@ -408,7 +413,7 @@ def to_dict(cfg: DictConfig) -> dict:
 # at that value they stay out of the run and step keys, so adding an option does not orphan earlier checkpoints,
 # collections and pipeline steps. A key that changes results at every value does not belong here.
 LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0, "rl.execution_noise": 0.0,
-              "robot.reference_drive": [],
+              "robot.reference_drive": [], "robot.track": "reached",
               "rl.floating_drive": [1e3, 200.0]}  # the floating gripper's drive before the option (SOFT_DRIVE)
 
 

@@ -10,7 +10,7 @@ from decoup import config
 from decoup.errors import UserError
 from decoup.sim import cabinets as cab
 from decoup.sim import catalog
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import assert_user_error, run_cli, run_main
 
 
 @settings(max_examples=300, deadline=None)
@@ -86,4 +86,4 @@ def test_cabinets_list_cli():
     assert proc.returncode == 0, proc.stderr
     test_ids = catalog.load_catalog("default").splits[0]["test"]
     assert all(i in proc.stdout for i in test_ids)
-    assert_user_error(run_cli("cabinets", "list", "cabinets.ids=[proc-9999]"), "proc-9999")
+    assert_user_error(run_main("cabinets", "list", "cabinets.ids=[proc-9999]"), "proc-9999")

@@ -50,6 +50,7 @@ def test_default_preset_is_quick():
     (["robot.camera=3"], "robot.camera"),
     (["robot.camera.width=0"], "robot.camera.width"),
     (["sim.open_extent=1.5"], "sim.open_extent"),
+    (["robot.track=target"], "robot.track"),
     (["cabinets.source=partnet"], "cabinets.root"),
     (["notanoverride"], "notanoverride"),
     (["--bogus", "1"], "--bogus"),

@@ -9,7 +9,7 @@ from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.stages.collect import STATE_FIELDS, ShardMaker, run_key, shard_plan
 from decoup.viz.mcap_io import read_frames, shard_metadata
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import assert_user_error, run_cli, run_main
 
 pytestmark = pytest.mark.sim
 
@@ -72,6 +72,6 @@ def test_resume_keeps_complete_shards_and_redoes_the_partial_one(tmp_path):
 
 
 def test_collect_errors(tmp_path):
-    assert_user_error(run_cli("collect", "preset=smoke", "--split", "all", f"outputs_dir={tmp_path}"), "split")
-    assert_user_error(run_cli("collect", "preset=smoke", "--skill", "latest", f"outputs_dir={tmp_path}"),
+    assert_user_error(run_main("collect", "preset=smoke", "--split", "all", f"outputs_dir={tmp_path}"), "split")
+    assert_user_error(run_main("collect", "preset=smoke", "--skill", "latest", f"outputs_dir={tmp_path}"),
                       "decoup train-rl")

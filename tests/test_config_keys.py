@@ -11,13 +11,14 @@ def _train_step():
 
 
 def test_later_keys_at_their_neutral_value_leave_the_keys_as_before_they_existed():
-    cfg = config.load(["preset=quick", "rl.floating_drive=[1e3,200]"])  # the drive before its option; now stiffer
+    old = ["preset=quick", "rl.floating_drive=[1e3,200]", "robot.track=reached"]  # as before those options; now stiffer
+    cfg = config.load(old)
     before = config.to_dict(cfg)
     for dotted in config.LATER_KEYS:  # the configuration as it was before these options were added
         section, key = dotted.split(".")
         del before[section][key]
     assert config.key_dict(cfg) == before
-    assert run_key(cfg) == run_key(config.load(["preset=quick", "rl.floating_drive=[1e3,200]", "rl.handle_offset_noise=0"]))
+    assert run_key(cfg) == run_key(config.load([*old, "rl.handle_offset_noise=0"]))
 
 
 def test_later_keys_change_the_keys_once_they_change_behaviour():
@@ -53,7 +54,7 @@ def test_budgets_and_process_counts_stay_out_of_the_run_keys_and_training_settin
     assert train_il.run_key(config.load(["preset=quick"]), "other-dataset") != base[2]
 
 
-def test_the_floating_drive_before_the_option_and_the_reference_drive_by_default_are_neutral():
+def test_the_old_floating_drive_and_tracked_pose_and_the_default_reference_drive_are_neutral():
     from decoup.sim.floating_gripper import SOFT_DRIVE, TRAIN_DRIVE
 
     # The drive before the option keeps earlier skills' run keys; the default since then is part of every new one.
@@ -63,3 +64,6 @@ def test_the_floating_drive_before_the_option_and_the_reference_drive_by_default
     assert config.key_dict(config.load([]))["rl"]["floating_drive"] == list(TRAIN_DRIVE)
     assert config.LATER_KEYS["robot.reference_drive"] == list(config.load([]).robot.reference_drive) == []
     assert config.key_dict(config.load(["robot.reference_drive=[1e4,2000]"]))["robot"]["reference_drive"] == [1e4, 2000]
+    # The robot tracked the pose the floating hand reached before robot.track; it tracks the commanded one since.
+    assert "track" not in config.key_dict(config.load(["robot.track=reached"]))["robot"]
+    assert config.key_dict(config.load([]))["robot"]["track"] == "commanded"

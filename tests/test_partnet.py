@@ -7,7 +7,7 @@ import pytest
 from decoup import config
 from decoup.errors import UserError
 from decoup.sim import partnet
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import assert_user_error, run_main
 from tests.partnet_fixture import write_fixture
 
 IDS = list(json.loads(partnet.info_path().read_text()))
@@ -54,6 +54,6 @@ def test_missing_root_id_folder_and_unknown_id_are_one_line_errors(root, tmp_pat
         partnet.select(_cfg(root, f"cabinets.ids=[{IDS[5]}]").cabinets)
     with pytest.raises(UserError, match="unknown PartNet-Mobility cabinet id '42'"):
         partnet.select(_cfg(root, "cabinets.ids=['42']").cabinets)
-    assert_user_error(run_cli("cabinets", "list", "cabinets=partnet", f"cabinets.root={tmp_path / 'nope'}"),
+    assert_user_error(run_main("cabinets", "list", "cabinets=partnet", f"cabinets.root={tmp_path / 'nope'}"),
                       "cabinets.root")
-    assert_user_error(run_cli("cabinets", "list", "cabinets=partnet"), "cabinets.root")
+    assert_user_error(run_main("cabinets", "list", "cabinets=partnet"), "cabinets.root")

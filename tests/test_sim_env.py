@@ -114,6 +114,18 @@ def test_qpos_for_pose_round_trip(gripper_env):
     assert torch.allclose(p, target_p, atol=1e-4) and torch.allclose(R_now, target_R, atol=1e-4)
 
 
+def test_commanded_pose_is_where_a_step_takes_the_hand_in_free_space(gripper_env):
+    u = gripper_env.unwrapped
+    gripper_env.reset(seed=0)  # the hand starts a metre from the cabinet: nothing in reach
+    action = torch.tensor([[0.6, -0.4, 0.3, 0.5, -0.2, 0.4, 1.0, 1.0]])
+    for _ in range(3):
+        q6 = u.agent.robot.get_qpos()[0, :6].numpy()
+        gripper_env.step(action)
+        p, R = fg.DecoupFloatingGripper.commanded_pose(q6, action[0].numpy(), 1 / u.control_freq)
+        p_now, R_now = (x[0].numpy() for x in u.hand_pose())
+        assert np.abs(p_now - p).max() < 1e-3 and np.abs(R_now - R).max() < 2e-3
+
+
 def test_twist_to_joint_velocity_matches_finite_differences():
     q = torch.tensor([[0.1, 0.2, 0.3, 0.4, -0.3, 0.7]])
     v, w = torch.tensor([[0.1, -0.2, 0.05]]), torch.tensor([[0.3, -0.1, 0.2]])

@@ -14,7 +14,7 @@ from decoup.il import policy as il_policy
 from decoup.sim.state import ROBOT_LAYOUT
 from decoup.stages import train_il
 from decoup.viz.mcap_io import read_frames, shard_metadata
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import assert_user_error, run_cli, run_main
 
 pytestmark = pytest.mark.sim
 
@@ -80,7 +80,7 @@ def test_bc_and_bcq_train_and_drive_the_robot_in_eval(demos):
 
 
 def test_a_dataset_without_actions_and_other_misuse_are_refused(demos, tmp_path):
-    assert_user_error(run_cli("train-il", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup collect")
+    assert_user_error(run_main("train-il", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup collect")
     src = ArtifactStore(demos).resolve("dataset")  # the same shards, published as a plain (vision) dataset
     plain = tmp_path / "dataset" / "plain"
     shutil.copytree(src.path, plain)
@@ -88,11 +88,11 @@ def test_a_dataset_without_actions_and_other_misuse_are_refused(demos, tmp_path)
     for key in ("demos", "robot_state_layout"):
         m.pop(key)
     (plain / "manifest.json").write_text(json.dumps(m | {"id": "plain"}))
-    assert_user_error(run_cli("train-il", "preset=smoke", "il.dataset=plain", f"outputs_dir={tmp_path}"),
+    assert_user_error(run_main("train-il", "preset=smoke", "il.dataset=plain", f"outputs_dir={tmp_path}"),
                       "no actions", "--demos true")
-    assert_user_error(run_cli("eval", "preset=smoke", "--agent", "ee", "eval.il_policy=latest",
+    assert_user_error(run_main("eval", "preset=smoke", "--agent", "ee", "eval.il_policy=latest",
                               f"outputs_dir={demos}"), "eval.agent=robot")
-    assert_user_error(run_cli("config", "show", "il.algo=cql"), "il.algo")
+    assert_user_error(run_main("config", "show", "il.algo=cql"), "il.algo")
     helped = run_cli("train-il", "--help")
     assert helped.returncode == 0 and "il.algo" in helped.stdout and "key=value" in helped.stdout
 

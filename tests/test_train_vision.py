@@ -9,13 +9,13 @@ from decoup.artifacts import ArtifactStore
 from decoup.errors import UserError
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
 from decoup.stages import train_vision
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import assert_user_error, run_cli, run_main
 
 pytestmark = pytest.mark.sim
 
 
 def test_smoke_vision_artifact_predicts_the_declared_layout(tmp_path):
-    assert_user_error(run_cli("train-vision", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup collect")
+    assert_user_error(run_main("train-vision", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup collect")
     assert run_cli("collect", "preset=smoke", f"outputs_dir={tmp_path}").returncode == 0
     proc = run_cli("train-vision", "preset=smoke", f"outputs_dir={tmp_path}")
     assert proc.returncode == 0, proc.stderr[-3000:]

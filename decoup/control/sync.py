@@ -10,9 +10,15 @@ Each control step (`RobotTracker.step`):
    set so its hand is where the robot's hand is (and moving as it moves), the fingers;
 2. `qp` only: roll the skill k steps ahead in the floating world from there and ask whether the arm alone
    (base fixed) reaches that pose (z), then restore the floating world;
-3. the skill acts once in the floating world; its hand pose after the step is x_h,t+dt;
+3. the skill acts once in the floating world; x_h,t+dt is the hand pose that step drives the hand to
+   (`track=commanded`, the default) or the pose it reached (`track=reached`);
 4. ẋ_ee,d = (x_h,t+dt - x_ee,t) / dt; the controller turns it into joint velocities; the robot steps with them
    and with the skill's finger targets.
+
+Why `commanded`: where the floating hand presses on a handle, its drive stops it short of the commanded pose, and
+the push is what holds and pulls the handle. A robot sent to the reached pose gets there without pushing, so the
+contact the skill relied on is lost; sent to the commanded pose, its arm drives push as the floating hand's did. In
+free space the two poses are the same. (BENCHMARKS.md, "Whole-body control", "Session 14".)
 """
 
 from __future__ import annotations
@@ -148,10 +154,10 @@ class RobotTracker:
     """Drives the robot env from a skill acting in the floating env (both single-env, CPU)."""
 
     def __init__(self, float_env, robot_env, driver, controller: str = "qp", k: int = 10, omega1: float = 20.0,
-                 omega2: float = 0.1, locked: list[int] | tuple[int, ...] = ()):
+                 omega2: float = 0.1, locked: list[int] | tuple[int, ...] = (), track: str = "commanded"):
         self.fe, self.re = float_env.unwrapped, robot_env.unwrapped
         self.robot_env = robot_env
-        self.driver, self.k, self.kind = driver, k, controller
+        self.driver, self.k, self.kind, self.track = driver, k, controller, track
         self.kin = RobotKinematics()
         lim = self.re.robot_limits
         self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(7, float(lim["arm"]))]
@@ -191,14 +197,16 @@ class RobotTracker:
     def step(self):
         re, fe = self.re, self.fe
         mirror(fe, re)
+        q6 = fe.agent.robot.get_qpos()[0, :6].numpy().astype(float)  # the floating hand where the robot's is
         q = re.agent.robot.get_qpos()[0, :11].numpy().astype(float)
         z = self.look_ahead(q) if self.kind == "qp" else None
         action_f = self.driver.act(fe, self._float_obs())
         fe.step(action_f)
-        p_h, R_h = (x[0].numpy().astype(float) for x in fe.hand_pose())
+        p_h, R_h = (x[0].numpy().astype(float) for x in fe.hand_pose())  # reached
+        p_t, R_t = (p_h, R_h) if self.track == "reached" else FG.commanded_pose(q6, action_f[0].numpy(), self.dt)
         T_ee = self.kin.hand_pose(q)
-        v = (p_h - T_ee[:3, 3]) / self.dt
-        w = Rotation.from_matrix(R_h @ T_ee[:3, :3].T).as_rotvec() / self.dt
+        v = (p_t - T_ee[:3, 3]) / self.dt
+        w = Rotation.from_matrix(R_t @ T_ee[:3, :3].T).as_rotvec() / self.dt
         J = self.kin.jacobian()
         res = self.ctrl.solve(J, np.r_[v, w], z)
         action = torch.cat([torch.as_tensor(res.qdot / np.maximum(self.limit, 1e-9), dtype=torch.float32).clamp(-1, 1),
@@ -207,7 +215,7 @@ class RobotTracker:
         out = self.robot_env.step(action)
         # Metrics of this step.
         p_r, R_r = (x[0].numpy().astype(float) for x in re.hand_pose())
-        pe, rerr = pose_error(p_h, R_h, p_r, R_r)
+        pe, rerr = pose_error(p_h, R_h, p_r, R_r)  # against the pose the floating hand reached: its motion
         qd = re.agent.robot.get_qvel()[0, :11].numpy()
         self.trace["qdot"].append(qd.astype(np.float32))
         self.trace["ee_pos"].append(p_r.astype(np.float32))

@@ -58,7 +58,7 @@ def record_robot(env, cabinets, episodes: int, seed: int, max_steps: int, on_epi
     float_env = make_env(env.cfg, cabinets=cabinets, num_envs=1,  # the tracker drives single envs
                          floating_drive=reference_drive(env.cfg))
     try:
-        tracker = RobotTracker(float_env, env.gym_env, OracleDriver(Oracle(float_env.unwrapped)))
+        tracker = RobotTracker(float_env, env.gym_env, OracleDriver(Oracle(float_env.unwrapped)), track=env.cfg.robot.track)
         parts = [_tracked_episode(env, tracker, seed + i, max_steps, on_episode) for i in range(episodes)]
     finally:
         float_env.close()

@@ -17,6 +17,7 @@ import torch
 from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVelControllerConfig
 from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.floating_panda_gripper import FloatingPandaGripper
+from scipy.spatial.transform import Rotation
 
 MAX_LIN_VEL = 0.5  # m/s
 MAX_ANG_VEL = 1.0  # rad/s
@@ -97,6 +98,14 @@ class DecoupFloatingGripper(FloatingPandaGripper):
         a = torch.atan2(-R[:, 1, 2], R[:, 2, 2])
         c = torch.atan2(-R[:, 0, 1], R[:, 0, 0])
         return torch.cat([p, torch.stack([a, b, c], dim=1)], dim=1)
+
+    @staticmethod
+    def commanded_pose(q6: np.ndarray, action: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """World pose (p [3], R [3, 3]) the hand is driven to in one control step of dt from virtual joint positions
+        q6 [6] under `action` (the env action, first six entries): where the hand goes unless a contact stops it."""
+        scale = np.array([MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3)
+        q = np.asarray(q6, dtype=float) + np.clip(np.asarray(action[:6], dtype=float), -1, 1) * scale * dt
+        return ROOT_ROT @ q[:3], ROOT_ROT @ Rotation.from_euler("XYZ", q[3:]).as_matrix()  # Rx(a) Ry(b) Rz(c)
 
     @staticmethod
     def joint_velocity_for_twist(qpos: torch.Tensor, v_world: torch.Tensor, w_world: torch.Tensor) -> torch.Tensor:

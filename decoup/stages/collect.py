@@ -96,7 +96,7 @@ class ShardMaker:
         self.driver = NoisyDriver(base, cfg.collect.noise, cfg.seed)
         joints = BASE_JOINTS + ARM_JOINTS
         self.tracker = RobotTracker(self.fe, self.re, self.driver, cfg.collect.controller,
-                                    locked=[joints.index(j) for j in cfg.robot.locked_joints])
+                                    locked=[joints.index(j) for j in cfg.robot.locked_joints], track=cfg.robot.track)
 
     def write(self, path: Path, episodes: list[int], on_frame=None) -> dict:
         from decoup.viz.mcap_io import ShardWriter

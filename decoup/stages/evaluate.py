@@ -167,7 +167,7 @@ class Evaluator:
             joints = BASE_JOINTS + ARM_JOINTS
             self.tracker = RobotTracker(self.float_env, self.env, driver, cfg.eval.controller, cfg.eval.lookahead_k,
                                         cfg.eval.omega1, cfg.eval.omega2,
-                                        locked=[joints.index(j) for j in cfg.robot.locked_joints])
+                                        locked=[joints.index(j) for j in cfg.robot.locked_joints], track=cfg.robot.track)
         self.robot = self.env.unwrapped.robot_uids == "decoup_mobile_panda"
 
     def episode(self, s: int, i: int, record_stem: Path | None = None) -> tuple[dict, dict]:
@@ -322,7 +322,9 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir) -> int:
         with open(w.dir / "episodes.jsonl", "w") as f:
             for e in episodes:
                 f.write(json.dumps(e) + "\n")
-        info = dict(variant=variant, controller=cfg.eval.controller if variant.startswith("robot") else None,
+        robot = variant.startswith("robot")
+        info = dict(variant=variant, controller=cfg.eval.controller if robot else None,
+                    track=cfg.robot.track if robot else None,
                     state=cfg.eval.state, split=cfg.cabinets.split, train_size=cfg.cabinets.train_size,
                     split_id=cfg.cabinets.split_id, skill=policy_ref, locked_joints=list(cfg.robot.locked_joints),
                     aggregated=summary, per_seed=per_seed(episodes, list(cfg.eval.seeds)))
