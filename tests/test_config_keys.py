@@ -7,7 +7,7 @@ from decoup.stages.train_rl import run_key
 
 def _train_step():
     return pipeline.Step("train-rl", "train_rl", "policy", pipeline.TRAIN, {"cabinets.split": "train"},
-                         unread=pipeline.TRAIN_UNREAD)
+                         unread=pipeline.SKILL_UNREAD)
 
 
 def test_later_keys_at_their_neutral_value_leave_the_keys_as_before_they_existed():
@@ -19,6 +19,14 @@ def test_later_keys_at_their_neutral_value_leave_the_keys_as_before_they_existed
         del before[section][key]
     assert config.key_dict(cfg) == before
     assert run_key(cfg) == run_key(config.load([*old, "rl.handle_offset_noise=0"]))
+
+
+def test_the_tracked_pose_is_part_of_sac_robots_run_key_only():
+    keys = lambda *o: (run_key(config.load(["robot.track=reached", *o])), run_key(config.load(list(o))))  # noqa: E731
+    skill, sac_robot = keys(), keys("rl.agent=mobile_panda")  # its demonstrations: the robot tracks the oracle
+    assert skill[0] == skill[1] and sac_robot[0] != sac_robot[1]
+    step = _train_step()
+    assert pipeline.step_key(config.load(["robot.track=reached"]), step) == pipeline.step_key(config.load([]), step)
 
 
 def test_later_keys_change_the_keys_once_they_change_behaviour():

@@ -26,7 +26,7 @@ from decoup import config
 from decoup.artifacts import ArtifactStore, write_json_atomic
 from decoup.errors import UserError
 from decoup.stages.collect import COLLECT_KEYS
-from decoup.stages.train_rl import TRAINING_KEYS
+from decoup.stages.train_rl import SKILL_UNREAD, TRAINING_KEYS
 from decoup.stages.train_rl import UNREAD as TRAIN_UNREAD
 
 # Variant -> eval overrides (the policy is filled in per step).
@@ -117,7 +117,7 @@ def run(cfg) -> int:
     variants, splits = list(cfg.pipeline.variants), list(cfg.pipeline.splits)
     train = dict(**{"cabinets.split": "train"})
     policy = p.run(Step("train-rl", "train_rl", "policy", TRAIN, train | {"rl.agent": "floating_gripper"},
-                         unread=TRAIN_UNREAD))
+                         unread=SKILL_UNREAD))
     sac_robot = None
     if "sac-robot" in variants:
         # The same SAC as the skill's, demonstrations included (the robot performs them through the QP).

@@ -42,12 +42,17 @@ LOG_FIELDS = ["env_steps", "updates", "episodes", "wall_s", "train_success", "tr
 UPDATE_CHUNK = 64  # updates whose batches are sampled in one call (~4 MB of batch at the default sizes)
 TRAINING_KEYS = ("seed", "device", "cabinets", "robot", "sim", "rl")  # what changes a training run
 UNREAD = ("robot.camera",)  # in those sections but unread: training observes state and renders nothing
+SKILL_UNREAD = (*UNREAD, "robot.track")  # no robot tracks the floating gripper while it trains (SAC-robot's demos do)
+
+
+def unread(cfg) -> tuple[str, ...]:
+    return SKILL_UNREAD if cfg.rl.agent == "floating_gripper" else UNREAD
 
 
 def run_key(cfg) -> str:
     """Runs whose training configuration matches share checkpoints, whatever their step budget, resume flag or
     the settings of other stages."""
-    drop = ("rl.total_steps", "robot.locked_joints", *UNREAD)
+    drop = ("rl.total_steps", "robot.locked_joints", *unread(cfg))
     return config.digest(config.key_sections(cfg, TRAINING_KEYS, drop=drop))
 
 
