@@ -132,7 +132,7 @@ def test_bad_options_fail_with_one_line(tmp_path, args, needle):
 
 def test_sac_robot_baseline_trains_and_is_evaluated_directly(tmp_path):
     # With one demonstration, which the robot performs through the QP (the floating gripper's runs get theirs too).
-    proc = _train(tmp_path, "--agent", "mobile_panda", "rl.workers=1", "rl.demo_episodes=1")
+    proc = _train(tmp_path, "--agent", "mobile_panda", "rl.workers=1", "rl.demo_episodes=1", "rl.eval_every=1000")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "oracle demos: 1 episodes" in proc.stderr and "success 1.00" in proc.stderr
     art = ArtifactStore(tmp_path).resolve("policy")
