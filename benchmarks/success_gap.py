@@ -10,6 +10,7 @@ An argument `id1+id2` pools several artifacts of one variant and split into one 
 policies); its per-seed column then lists every artifact's evaluation seeds in turn.
 
 A gap is called clear when the two Wilson intervals do not overlap (which implies p < 0.05 here).
+`--by-family` adds successes / episodes per handle family of the target drawer (bar, knob, ledge).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def load(store: ArtifactStore, refs: str) -> dict:
         ids.append(art.id)
     if len({(i["variant"], i["split"]) for i in infos}) > 1:
         raise SystemExit(f"{refs}: pooled artifacts must share variant and split")
-    return dict(id="+".join(ids), variant=infos[0]["variant"], split=infos[0]["split"],
+    return dict(id="+".join(ids), variant=infos[0]["variant"], split=infos[0]["split"], episodes=eps,
                 k=sum(bool(e["success"]) for e in eps), n=len(eps), per_seed=per_seed,
                 length=float(np.mean([e["length"] for e in eps])),
                 max_qdot=max((e.get("max_qdot", float("nan")) for e in eps), default=float("nan")),
@@ -60,6 +61,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("results", nargs="+", help="results artifact ids (or paths)")
     ap.add_argument("--outputs", default="outputs")
+    ap.add_argument("--by-family", action="store_true", help="successes per handle family of the target drawer")
     a = ap.parse_args()
     store = ArtifactStore(a.outputs)
     rows = [load(store, r) for r in a.results]
@@ -80,6 +82,25 @@ def main() -> None:
             print(f"{split}: {ref['variant']} {ref['k'] / ref['n']:.3f} vs {r['variant']} {r['k'] / r['n']:.3f}: "
                   f"difference {ref['k'] / ref['n'] - r['k'] / r['n']:+.3f}, Fisher p = {p:.2g}, "
                   f"intervals {'apart' if apart else 'overlap'}")
+    if a.by_family:
+        by_family(rows)
+
+
+def by_family(rows: list[dict]) -> None:
+    from decoup.sim import catalog
+
+    specs = catalog.load_catalog("default").specs  # the procedural cabinets (PartNet ids have no family)
+    family = lambda e: specs[e["cabinet"]].targets()[e["drawer"]].family if e["cabinet"] in specs else "other"  # noqa: E731
+    families = sorted({family(e) for r in rows for e in r["episodes"]})
+    print()
+    print("| variant | split | results | " + " | ".join(families) + " |")
+    print("|---|---|---|" + "---:|" * len(families))
+    for r in rows:
+        cells = []
+        for fam in families:
+            mine = [bool(e["success"]) for e in r["episodes"] if family(e) == fam]
+            cells.append(f"{sum(mine)} / {len(mine)}")
+        print(f"| {r['variant']} | {r['split']} | `{r['id']}` | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
