@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 
 MAX_LIN_VEL = 0.5  # m/s
 MAX_ANG_VEL = 1.0  # rad/s
+JOINT_VEL_SCALE = np.array([MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3)  # normalized action -> virtual joint velocity
 # The virtual joints' velocity drive (`rl.floating_drive`): damping (N s/m, N m s/rad), force limit (N, N m); the
 # task sets `drive` per world. Skills trained before session 13 had SOFT_DRIVE: there the closing fingers push the
 # hand a few mm, which an arm-held hand does not allow. Skills trained on the stiff one lose less on the robot
@@ -103,8 +104,7 @@ class DecoupFloatingGripper(FloatingPandaGripper):
     def commanded_pose(q6: np.ndarray, action: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """World pose (p [3], R [3, 3]) the hand is driven to in one control step of dt from virtual joint positions
         q6 [6] under `action` (the env action, first six entries): where the hand goes unless a contact stops it."""
-        scale = np.array([MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3)
-        q = np.asarray(q6, dtype=float) + np.clip(np.asarray(action[:6], dtype=float), -1, 1) * scale * dt
+        q = np.asarray(q6, dtype=float) + np.clip(np.asarray(action[:6], dtype=float), -1, 1) * JOINT_VEL_SCALE * dt
         return ROOT_ROT @ q[:3], ROOT_ROT @ Rotation.from_euler("XYZ", q[3:]).as_matrix()  # Rx(a) Ry(b) Rz(c)
 
     @staticmethod
@@ -130,7 +130,7 @@ class DecoupFloatingGripper(FloatingPandaGripper):
     @staticmethod
     def normalize_action(joint_vel: torch.Tensor, finger: torch.Tensor) -> torch.Tensor:
         """The env action [b, 8] for joint velocities [b, 6] (clipped to the limits) and finger targets [b, 1|2]."""
-        scale = torch.tensor([MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3, dtype=joint_vel.dtype, device=joint_vel.device)
+        scale = torch.as_tensor(JOINT_VEL_SCALE, dtype=joint_vel.dtype, device=joint_vel.device)
         lo, hi = FINGER_LIMITS
         f = (2 * (finger - lo) / (hi - lo) - 1).expand(joint_vel.shape[0], 2)
         return torch.cat([(joint_vel / scale).clamp(-1, 1), f.clamp(-1, 1)], 1)
