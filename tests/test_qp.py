@@ -67,6 +67,29 @@ def test_locked_joints_never_move(kin, q_rest):
             assert np.all(r.qdot[locked] == 0.0)
 
 
+def test_position_limits_stop_a_joint_at_its_limit(kin, q_rest):
+    """A joint at its upper limit never moves past it; the others still produce the hand twist."""
+    lower, upper = kin.lower.copy(), kin.upper.copy()
+    j = N_BASE + 4  # panda_joint5
+    q = q_rest.copy()
+    q[j] = upper[j]
+    J = kin.jacobian(q)
+    free = WholeBodyController(LIMIT)
+    limited = WholeBodyController(LIMIT, position_limits=(lower, upper), dt=0.05)
+    pushed_up = 0
+    for xdot in _random_twists(20, 0.15, seed=5):
+        pushed_up += free.solve(J, xdot, True).qdot[j] > 1e-3
+        r = limited.solve(J, xdot, True, q)
+        assert r.qdot[j] <= 1e-9
+        assert np.all(q + r.qdot * 0.05 <= upper + 1e-9) and np.all(q + r.qdot * 0.05 >= lower - 1e-9)
+        assert r.feasible and np.allclose(J @ r.qdot, xdot, atol=1e-5)
+    assert pushed_up > 0  # without the limits the QP would have driven it past
+    near = q.copy()
+    near[j] = upper[j] - 0.01  # 1 cm-rad short: at most 0.01 / dt this step
+    assert limited.bounds(near)[1][j] == pytest.approx(0.2)
+    assert limited.bounds(near)[0][j] == -LIMIT[j]
+
+
 def test_uniform_and_ik_variants(kin, q_rest):
     J = kin.jacobian(q_rest)
     xdot = np.r_[0.1, -0.05, 0.02, 0.0, 0.2, 0.0]

@@ -7,6 +7,11 @@ ahead?): z = 1 -> c_base = ω1, c_arm = ω2 (keep the base still); z = 0 -> c_ba
 When the equality cannot hold within the bounds, the QP is solved again with the equality as a soft task
 (weight `soft_weight`): the closest feasible motion, never an exception.
 
+Joint position limits (given the joint positions q and the control step dt) tighten the velocity bounds so that
+one step cannot carry a joint past its limit: (lower - q)/dt <= q̇ <= (upper - q)/dt, never excluding q̇ = 0. A
+joint at its limit then stops there by the QP's choice, and the other joints (or the base) take over its share,
+instead of the simulator's limit stopping it while the QP believes it moves.
+
 Controllers: `qp` (the paper), `qp_uniform` (C = I, no look-ahead), `ik` (damped least-squares velocity IK over
 all joints toward the gripper pose, no weighting, clipped to the bounds afterwards).
 """
@@ -33,7 +38,8 @@ class QPResult:
 
 class WholeBodyController:
     def __init__(self, vel_limit: np.ndarray, kind: str = "qp", omega1: float = 20.0, omega2: float = 0.1,
-                 soft_weight: float = 1e3, locked: list[int] | tuple[int, ...] = ()):
+                 soft_weight: float = 1e3, locked: list[int] | tuple[int, ...] = (),
+                 position_limits: tuple[np.ndarray, np.ndarray] | None = None, dt: float = 0.05):
         import placo
 
         if kind not in CONTROLLERS:
@@ -43,30 +49,42 @@ class WholeBodyController:
         self.limit = np.array(vel_limit, dtype=float).copy()
         self.limit[list(locked)] = 0.0  # a locked joint has zero velocity bounds
         self.omega1, self.omega2, self.soft_weight = omega1, omega2, soft_weight
+        self.position_limits, self.dt = position_limits, dt
+
+    def bounds(self, q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity bounds (lo, hi) this step: the velocity limits, tightened near a position limit when q is given."""
+        lo, hi = -self.limit, self.limit.copy()
+        if q is not None and self.position_limits is not None:
+            lower, upper = self.position_limits
+            hi = np.minimum(hi, np.maximum(0.0, (upper - q) / self.dt))
+            lo = np.maximum(lo, np.minimum(0.0, (lower - q) / self.dt))
+        return lo, hi
 
     def weights(self, z: bool | None) -> tuple[float, float]:
         if self.kind != "qp" or z is None:
             return 1.0, 1.0
         return (self.omega1, self.omega2) if z else (self.omega2, self.omega1)
 
-    def solve(self, J: np.ndarray, xdot: np.ndarray, z: bool | None = None) -> QPResult:
+    def solve(self, J: np.ndarray, xdot: np.ndarray, z: bool | None = None, q: np.ndarray | None = None) -> QPResult:
+        """Joint velocities (11) for the hand twist xdot (6) at Jacobian J; q: joint positions, for position limits."""
         t0 = time.perf_counter()
         c_base, c_arm = self.weights(z)
+        lo, hi = self.bounds(q)
         if self.kind == "ik":
             qdot = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), xdot)
-            qdot = np.clip(qdot, -self.limit, self.limit)
+            qdot = np.clip(qdot, lo, hi)
             feasible = bool(np.allclose(J @ qdot, xdot, atol=1e-4))
             return QPResult(qdot, feasible, time.perf_counter() - t0, c_base, c_arm)
         cost = np.sqrt(np.r_[np.full(N_BASE, c_base), np.full(N_ARM, c_arm)])
         try:
-            qdot = self._qp(J, xdot, cost, hard=True)
+            qdot = self._qp(J, xdot, cost, lo, hi, hard=True)
             feasible = True
         except RuntimeError:  # placo's QPError: the equality cannot hold within the bounds
-            qdot = self._qp(J, xdot, cost, hard=False)
+            qdot = self._qp(J, xdot, cost, lo, hi, hard=False)
             feasible = False
-        return QPResult(np.clip(qdot, -self.limit, self.limit), feasible, time.perf_counter() - t0, c_base, c_arm)
+        return QPResult(np.clip(qdot, lo, hi), feasible, time.perf_counter() - t0, c_base, c_arm)
 
-    def _qp(self, J, xdot, cost, hard: bool) -> np.ndarray:
+    def _qp(self, J, xdot, cost, lo, hi, hard: bool) -> np.ndarray:
         problem = self.placo.Problem()
         x = problem.add_variable(N_BASE + N_ARM)
         track = problem.add_constraint(x.expr().left_multiply(J) == xdot)
@@ -76,7 +94,8 @@ class WholeBodyController:
             track.configure("soft", self.soft_weight)
         problem.add_constraint(x.expr().left_multiply(np.diag(cost)) == np.zeros(N_BASE + N_ARM)).configure(
             "soft", 1.0)
-        problem.add_limit(x.expr(), self.limit)
+        problem.add_constraint(x.expr() <= hi)
+        problem.add_constraint(x.expr() >= lo)
         problem.solve()
         return np.array(x.value)
 

@@ -161,8 +161,9 @@ class RobotTracker:
         self.kin = RobotKinematics()
         lim = self.re.robot_limits
         self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(7, float(lim["arm"]))]
-        self.ctrl = WholeBodyController(self.limit * VEL_MARGIN, controller, omega1, omega2, locked=locked)
         self.dt = 1.0 / self.re.control_freq
+        self.ctrl = WholeBodyController(self.limit * VEL_MARGIN, controller, omega1, omega2, locked=locked,
+                                        position_limits=(self.kin.lower, self.kin.upper), dt=self.dt)
 
     def reset(self, seed: int, options: dict):
         obs_r, info = self.robot_env.reset(seed=seed, options=options)
@@ -208,7 +209,7 @@ class RobotTracker:
         v = (p_t - T_ee[:3, 3]) / self.dt
         w = Rotation.from_matrix(R_t @ T_ee[:3, :3].T).as_rotvec() / self.dt
         J = self.kin.jacobian()
-        res = self.ctrl.solve(J, np.r_[v, w], z)
+        res = self.ctrl.solve(J, np.r_[v, w], z, q)
         action = torch.cat([torch.as_tensor(res.qdot / np.maximum(self.limit, 1e-9), dtype=torch.float32).clamp(-1, 1),
                             action_f[0, -2:].float()])[None]
         self.last_action = action  # the robot's 13-D normalized action: what demonstrations record
