@@ -1,4 +1,4 @@
-"""Whole-body QP solve time on this CPU: (J, ẋ, z) recorded along an oracle-driven robot episode, then every
+"""Whole-body QP solve time on this CPU: (J, ẋ, z, q) recorded along an oracle-driven robot episode, then every
 problem solved `--repeat` times by each controller; p50 / p99 in milliseconds.
 
     .venv/bin/python benchmarks/qp.py [--steps 150] [--repeat 5]
@@ -24,9 +24,9 @@ def record(steps: int) -> list[tuple]:
     tracker = RobotTracker(fe, re, OracleDriver(Oracle(fe)), controller="qp")
     problems, orig = [], tracker.ctrl.solve
 
-    def spy(J, xdot, z=None):
-        problems.append((J.copy(), xdot.copy(), z))
-        return orig(J, xdot, z)
+    def spy(J, xdot, z=None, q=None):
+        problems.append((J.copy(), xdot.copy(), z, None if q is None else q.copy()))
+        return orig(J, xdot, z, q)
 
     tracker.ctrl.solve = spy
     seed = 0
@@ -39,7 +39,7 @@ def record(steps: int) -> list[tuple]:
         seed += 1
     fe.close()
     re.close()
-    return problems, tracker.limit
+    return problems, tracker.limit, tracker.ctrl.position_limits
 
 
 def main():
@@ -47,17 +47,17 @@ def main():
     ap.add_argument("--steps", type=int, default=150)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    problems, limit = record(args.steps)
+    problems, limit, position_limits = record(args.steps)
     print(f"{len(problems)} problems from oracle-driven robot episodes")
     print("| controller | solves | p50 (ms) | p99 (ms) | max (ms) | hard equality feasible |")
     print("|---|---:|---:|---:|---:|---:|")
     for kind in ("qp", "qp_uniform", "ik"):
-        ctrl = WholeBodyController(limit, kind)
+        ctrl = WholeBodyController(limit, kind, position_limits=position_limits)
         times, feasible = [], []
         for _ in range(args.repeat):
-            for J, xdot, z in problems:
+            for J, xdot, z, q in problems:
                 t = time.perf_counter()
-                r = ctrl.solve(J, xdot, z)
+                r = ctrl.solve(J, xdot, z, q)
                 times.append(time.perf_counter() - t)
                 feasible.append(r.feasible)
         t = np.asarray(times) * 1e3
