@@ -34,6 +34,7 @@ from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import N_BASE, WholeBodyController, base_motion_share
 from decoup.sim.episode import EpisodeTally
 from decoup.sim.floating_gripper import DecoupFloatingGripper as FG
+from decoup.sim.mobile_panda import VEL_CAP_MARGIN
 
 
 class PolicyDriver:
@@ -147,7 +148,6 @@ class StepLog:
                     lookahead_reachable=float(a["z"].mean()) if len(a["z"]) else float("nan"))
 
 
-VEL_MARGIN = 0.97  # the QP bounds commanded velocities at 97% of the limits: the PD drives overshoot a little
 
 
 class RobotTracker:
@@ -162,7 +162,7 @@ class RobotTracker:
         lim = self.re.robot_limits
         self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(7, float(lim["arm"]))]
         self.dt = 1.0 / self.re.control_freq
-        self.ctrl = WholeBodyController(self.limit * VEL_MARGIN, controller, omega1, omega2, locked=locked,
+        self.ctrl = WholeBodyController(self.limit * VEL_CAP_MARGIN, controller, omega1, omega2, locked=locked,
                                         position_limits=(self.kin.lower, self.kin.upper), dt=self.dt)
 
     def reset(self, seed: int, options: dict):
