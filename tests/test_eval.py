@@ -95,7 +95,7 @@ def test_eval_ee_and_robot_with_the_oracle(tmp_path):
     for art in arts:  # the oracle's fingers close around every handle (and a success needs nothing less)
         assert art.manifest["metrics"]["grasp_rate"] == 1.0 and art.manifest["metrics"]["reach_cm"] < 1.0
     assert all(e["grasped"] and e["reach_cm"] < 1.0 for e in eps)
-    assert m["max_qdot"] <= np.pi + 0.05  # the arm stays under its velocity limit
+    assert m["max_qdot"] < np.pi  # the arm stays under its velocity limit (impact kicks included: 5% margin)
     assert m["ee_pos_err_cm"] < 1.0
     info = json.loads(robot.file("eval_info.json").read_text())
     assert info["aggregated"]["episodes"] == 2 and info["skill"] == "oracle" and info["controller"] == "qp"
