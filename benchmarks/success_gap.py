@@ -90,7 +90,10 @@ def by_family(rows: list[dict]) -> None:
     from decoup.sim import catalog
 
     specs = catalog.load_catalog("default").specs  # the procedural cabinets (PartNet ids have no family)
-    family = lambda e: specs[e["cabinet"]].targets()[e["drawer"]].family if e["cabinet"] in specs else "other"  # noqa: E731
+
+    def family(e: dict) -> str:
+        return specs[e["cabinet"]].targets()[e["drawer"]].family if e["cabinet"] in specs else "other"
+
     families = sorted({family(e) for r in rows for e in r["episodes"]})
     print()
     print("| variant | split | results | " + " | ".join(families) + " |")

@@ -148,8 +148,6 @@ class StepLog:
                     lookahead_reachable=float(a["z"].mean()) if len(a["z"]) else float("nan"))
 
 
-
-
 class RobotTracker:
     """Drives the robot env from a skill acting in the floating env (both single-env, CPU)."""
 
