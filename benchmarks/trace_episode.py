@@ -6,7 +6,8 @@ bodies touch in each world (summed contact impulse, N s), the fingers and the ca
 
 SEED:EPISODE are an evaluation's seed and episode index (as in a results artifact's episodes.jsonl). Prints one
 JSON line per step: t, err_cm (robot hand to floating hand), robot / floating hand positions, finger positions,
-contacts in each world, cabinet joint positions, the skill's six hand commands and whether the QP's equality held.
+contacts in each world, cabinet joint positions, the skill's six hand commands, whether the QP's equality held and
+each arm joint's distance to its nearer position limit (rad).
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ def main() -> None:
     tr = ev.tracker
     step, act = tr.step, tr.driver.act
     last = {}
+    arm = slice(4, 11)  # the arm joints among the base + arm joints
+    lower, upper = tr.kin.lower[arm], tr.kin.upper[arm]
 
     def acting(env, obs):  # keep the skill's command of this step for the trace
         last["action"] = act(env, obs)
@@ -53,13 +56,15 @@ def main() -> None:
         out = step()
         re, fe = tr.re, tr.fe
         pr, pf = re.hand_pose()[0][0].numpy(), fe.hand_pose()[0][0].numpy()
+        q = re.agent.robot.get_qpos()[0, arm].numpy()
         r3 = lambda x: np.round(np.asarray(x, dtype=float), 4).tolist()  # noqa: E731
         print(json.dumps(dict(
             t=len(tr.log.feasible) - 1, err_cm=round(float(np.linalg.norm(pr - pf) * 100), 2), robot_hand=r3(pr),
             floating_hand=r3(pf), robot_fingers=r3(re.agent.robot.get_qpos()[0, -2:]),
             floating_fingers=r3(fe.agent.robot.get_qpos()[0, -2:]), robot_contacts=contacts(re),
             floating_contacts=contacts(fe), cabinet=r3(re.cabinet.get_qpos()[0]),
-            hand_command=r3(last["action"][0, :6]), qp_feasible=tr.log.feasible[-1])), flush=True)
+            hand_command=r3(last["action"][0, :6]), qp_feasible=tr.log.feasible[-1],
+            arm_limit_margin=r3(np.minimum(q - lower, upper - q)))), flush=True)
         return out
 
     tr.driver.act, tr.step = acting, traced
