@@ -17,21 +17,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 import numpy as np
 from scipy.stats import fisher_exact
 
 from decoup.artifacts import ArtifactStore
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    mid = (p + z * z / (2 * n)) / (1 + z * z / n)
-    return mid - half, mid + half
+from decoup.stats import wilson
 
 
 def load(store: ArtifactStore, refs: str) -> dict:

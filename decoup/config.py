@@ -14,6 +14,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from decoup import seeds
 from decoup.errors import UserError
 
 CONF_DIR = Path(os.environ.get("DECOUP_CONF", Path(__file__).resolve().parent.parent / "conf"))
@@ -25,7 +26,7 @@ class CabinetsConfig:
     source: str = "procedural"  # procedural | partnet
     catalog: str = "default"  # committed catalog data/cabinets/<catalog>.json (procedural source)
     root: str | None = None  # partnet: the folder holding dataset/<id>/mobility*.urdf
-    split: str = "train"  # train | test | all
+    split: str = "train"  # train | val (tuning) | test (reporting only) | all
     split_id: int = 0  # 0: the fixed split; 1-3: the random splits of the paper's Table II
     train_size: int = 15  # how many of the split's training cabinets are used: 5 | 10 | 15
     ids: list[str] = field(default_factory=list)  # explicit cabinet ids; overrides split when set
@@ -167,7 +168,7 @@ class VisionConfig:
     """`decoup train-vision`: static and dynamic PointNet ensembles (and a handle ensemble on a crop)."""
 
     dataset: str = "latest"  # the dataset artifact to train on
-    test_dataset: str = ""  # optional held-out dataset artifact (e.g. collected with --split test)
+    heldout_dataset: str = ""  # optional held-out dataset for the metrics (collected with --split val, or test to report)
     members: int = 3
     epochs: int = 30
     batch_size: int = 64
@@ -215,7 +216,7 @@ class PipelineConfig:
 
     variants: list[str] = field(default_factory=lambda: ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot"])
     splits: list[str] = field(default_factory=lambda: ["train", "test"])
-    test_episodes: int = 10  # held-out episodes collected on the test cabinets for the vision metrics (0: none)
+    heldout_episodes: int = 10  # episodes collected on the val cabinets for the vision metrics (0: none)
     report: bool = True  # end with `decoup report` (a sweep writes one report after its last job)
 
 
@@ -242,7 +243,7 @@ class Config:
 VARIANTS = ("ee-s", "robot-s", "ee-v", "robot-v", "sac-robot", "bc-robot", "bcq-robot")  # the paper's Table I rows
 CHOICES = {
     "cabinets.source": ("procedural", "partnet"),
-    "cabinets.split": ("train", "test", "all"),
+    "cabinets.split": ("train", "val", "test", "all"),
     "cabinets.split_id": (0, 1, 2, 3),
     "cabinets.train_size": (5, 10, 15),
     "robot.camera.shader": ("minimal", "default", "rt"),
@@ -387,8 +388,18 @@ def validate(cfg: DictConfig) -> None:
     if bad or not cfg.pipeline.variants:
         raise UserError(f"bad value for 'pipeline.variants': {bad[0] if bad else 'empty'}",
                         f"use some of {', '.join(VARIANTS)}")
-    if not cfg.pipeline.splits or any(s not in ("train", "test") for s in cfg.pipeline.splits):
-        raise UserError(f"bad value for 'pipeline.splits': {list(cfg.pipeline.splits)}", "use [train], [test] or [train,test]")
+    if not cfg.pipeline.splits or any(s not in ("train", "val", "test") for s in cfg.pipeline.splits):
+        raise UserError(f"bad value for 'pipeline.splits': {list(cfg.pipeline.splits)}",
+                        "use some of train, val, test, e.g. [train,test]")
+    for key in ("seed", "eval.seeds"):
+        values = OmegaConf.select(cfg, key)
+        bad = [v for v in (values if key == "eval.seeds" else [values]) if not 0 <= v <= seeds.MAX_SEED]
+        if bad:
+            raise UserError(f"bad value for '{key}': {bad[0]}", f"use seeds from 0 to {seeds.MAX_SEED}")
+    for key in ("eval.episodes", "collect.episodes"):
+        if OmegaConf.select(cfg, key) > seeds.EPISODES_PER_SEED:
+            raise UserError(f"bad value for '{key}': {OmegaConf.select(cfg, key)}",
+                            f"use at most {seeds.EPISODES_PER_SEED} episodes per seed")
     if cfg.eval.record < 0:
         raise UserError(f"bad value for 'eval.record': {cfg.eval.record}", "use 0 (no recordings) or more")
     for key in ("robot.reference_drive", "rl.floating_drive"):

@@ -37,7 +37,7 @@ def test_families_cover_all_handle_kinds_and_drawer_counts():
 
 def test_committed_catalog_matches_the_generator():
     committed = json.loads((catalog.CATALOG_DIR / "default.json").read_text())
-    regenerated = catalog.catalog_to_json(catalog.make_family(25, 0, 15))
+    regenerated = catalog.catalog_to_json(catalog.make_family(25, 0, 15, 12))
     assert committed == json.loads(json.dumps(regenerated)), "run: python -m decoup.sim.catalog"
 
 
@@ -45,14 +45,23 @@ def _cab_cfg(*overrides):
     return config.load(list(overrides)).cabinets
 
 
-def test_fixed_split_is_15_train_10_test_with_every_family_on_both_sides():
+def test_fixed_split_is_15_train_12_val_10_test_with_every_family_on_each_side():
     cat = catalog.load_catalog("default")
     split = cat.splits[0]
-    assert len(split["train"]) == 15 and len(split["test"]) == 10
-    assert set(split["train"]).isdisjoint(split["test"])
-    assert set(split["train"]) | set(split["test"]) == set(cat.specs)
-    for side in ("train", "test"):
+    assert (len(split["train"]), len(split["val"]), len(split["test"])) == (15, 12, 10)
+    assert set(split["train"]) | set(split["val"]) | set(split["test"]) == set(cat.specs)
+    for side in ("train", "val", "test"):
         assert {f for c in split[side] for f in cat.specs[c].handle_families} == set(cab.HANDLE_FAMILIES)
+
+
+@pytest.mark.parametrize("split_id", [0, 1, 2, 3])
+def test_train_val_and_test_are_pairwise_disjoint_in_every_split(split_id):
+    """Val is the same in every split and never train or test: tuning on it never touches the reported cabinets."""
+    for cat in (catalog.load_catalog("default"), catalog.make_family(40, 3)):
+        split = cat.splits[split_id]
+        sides = [set(split[s]) for s in ("train", "val", "test")]
+        assert all(sides) and sum(map(len, sides)) == len(set.union(*sides))
+        assert split["val"] == cat.splits[0]["val"]
 
 
 def test_split_selection():
@@ -60,11 +69,12 @@ def test_split_selection():
     assert len(train) == 15
     assert [s.id for s in catalog.select(_cab_cfg("cabinets.train_size=5"))] == train[:5]
     assert len(catalog.select(_cab_cfg("cabinets.split=test"))) == 10
-    assert len(catalog.select(_cab_cfg("cabinets.split=all"))) == 25
+    assert [s.id for s in catalog.select(_cab_cfg("cabinets.split=val"))] == [f"proc-{i:04d}" for i in range(25, 37)]
+    assert len(catalog.select(_cab_cfg("cabinets.split=all"))) == 37
     others = [[s.id for s in catalog.select(_cab_cfg(f"cabinets.split_id={k}"))] for k in (1, 2, 3)]
     assert all(o != train for o in others) and len({tuple(o) for o in others}) == 3
     gen = catalog.select(_cab_cfg("cabinets.catalog=generated", "cabinets.n=200", "cabinets.split=all"))
-    assert len(gen) == 200 and gen[0].id == "proc-0000"
+    assert len(gen) == 280 and gen[0].id == "proc-0000"  # 120 train, 80 test, 80 val
     assert [s.id for s in catalog.select(_cab_cfg("cabinets.ids=[proc-0003,proc-0011]"))] == ["proc-0003", "proc-0011"]
 
 
@@ -86,4 +96,6 @@ def test_cabinets_list_cli():
     assert proc.returncode == 0, proc.stderr
     test_ids = catalog.load_catalog("default").splits[0]["test"]
     assert all(i in proc.stdout for i in test_ids)
+    proc = run_main("cabinets", "list", "--split", "val")
+    assert proc.returncode == 0 and "12 cabinets" in proc.stdout and "proc-0036" in proc.stdout
     assert_user_error(run_main("cabinets", "list", "cabinets.ids=[proc-9999]"), "proc-9999")

@@ -10,7 +10,8 @@ import torch
 from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.sim import catalog
-from decoup.stages.evaluate import aggregate, mean_ci95
+from decoup.stages.evaluate import aggregate
+from decoup.stats import mean_ci95
 from tests.conftest import assert_user_error, run_cli, run_main
 
 

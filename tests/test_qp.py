@@ -49,6 +49,36 @@ def test_infeasible_target_gives_bounded_best_effort(kin, q_rest):
     assert np.linalg.norm(achieved - xdot) < np.linalg.norm(xdot)
 
 
+def _reachable_edge(J, d, lo, hi) -> float:
+    """The largest s for which J q̇ = s d holds within the bounds (a linear programme)."""
+    from scipy.optimize import linprog
+
+    n = J.shape[1]
+    res = linprog(np.r_[np.zeros(n), -1.0], A_eq=np.c_[J, -d], b_eq=np.zeros(6),
+                  bounds=[*zip(lo, hi), (0, None)], method="highs")
+    assert res.status == 0
+    return float(res.x[-1])
+
+
+@pytest.mark.parametrize("z", [True, False, None])
+def test_just_past_the_reachable_edge_the_fallback_is_the_closest_motion(kin, q_rest, z):
+    """A twist 0.1% beyond what the bounds allow: the closest feasible motion misses it by about 0.1%; then, among
+    the motions that come that close, the cheapest one."""
+    J = kin.jacobian(q_rest)
+    ctrl = WholeBodyController(LIMIT)
+    lo, hi = ctrl.bounds()
+    for d in _random_twists(6, 1.0, seed=7):
+        edge = _reachable_edge(J, d, lo, hi)
+        xdot = 1.001 * edge * d
+        r = ctrl.solve(J, xdot, z)
+        assert not r.feasible and np.all(r.qdot >= lo - 1e-9) and np.all(r.qdot <= hi + 1e-9)
+        assert np.linalg.norm(J @ r.qdot - xdot) <= 2e-3 * edge * np.linalg.norm(d)  # the edge itself misses by 1e-3
+        # No motion producing the same twist is cheaper: the solution of the equality at that twist costs the same.
+        same = ctrl.solve(J, J @ r.qdot, z)
+        cost = np.r_[np.full(N_BASE, r.c_base), np.full(7, r.c_arm)]
+        assert r.qdot @ (cost * r.qdot) <= same.qdot @ (cost * same.qdot) * (1 + 1e-3) + 1e-9
+
+
 def test_failed_look_ahead_moves_the_base_more(kin, q_rest):
     J = kin.jacobian(q_rest)
     ctrl = WholeBodyController(LIMIT)

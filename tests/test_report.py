@@ -10,31 +10,34 @@ from PIL import Image
 from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.stages import report
-from decoup.stages.evaluate import mean_ci95
+from decoup.stats import mean_ci95
 from tests.conftest import assert_user_error, run_cli
 
 BASE = config.to_dict(config.load(["preset=smoke"]))
 
 
 def _results(store, variant, split, success, lengths, *, controller=None, train_size=15, split_id=0, locked=(),
-             traces=False, run_id=None, **metrics):
-    """A results artifact as `decoup eval` writes it: per-seed rates aggregated with the eval stage's mean_ci95."""
+             traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, **metrics):
+    """A results artifact as `decoup eval` writes it: per-seed rates aggregated with the shared mean_ci95. Its
+    train_size and split_id are the eval command's; the report takes a learned skill's from the skill."""
     seeds = list(range(len(success)))
     (sr, sci), (ln, lci) = mean_ci95(success), mean_ci95(lengths)
     cfg = json.loads(json.dumps(BASE))
+    cfg["seed"] = eval_seed
     cfg["cabinets"].update(split=split, train_size=train_size, split_id=split_id)
     cfg["eval"].update(seeds=seeds, controller=controller or "qp")
     cfg["robot"]["locked_joints"] = list(locked)
     info = dict(variant=variant, controller=controller, split=split, train_size=train_size, split_id=split_id,
-                skill="oracle", locked_joints=list(locked),
-                aggregated=dict(episodes=2 * len(seeds), seeds=seeds, success_rate=sr, success_ci95=sci,
+                skill=skill, locked_joints=list(locked),
+                aggregated=dict(episodes=episodes * len(seeds), seeds=seeds, success_rate=sr, success_ci95=sci,
                                 mean_length=ln, mean_length_ci95=lci, mean_return=-1.0, **metrics),
                 per_seed=[dict(seed=s, success_rate=a, mean_length=b) for s, a, b in zip(seeds, success, lengths)])
-    with store.write("results", schema_version=1, config=cfg, run_id=run_id) as w:
+    parents = {} if skill == "oracle" else {"policy": skill}
+    with store.write("results", schema_version=1, config=cfg, run_id=run_id, parents=parents) as w:
         (w.dir / "eval_info.json").write_text(json.dumps(info))
         with open(w.dir / "episodes.jsonl", "w") as f:
             for s in seeds:
-                for i in range(2):
+                for i in range(episodes):
                     f.write(json.dumps(dict(episode=i, seed=s, cabinet="c0", success=True, length=50, ret=-1.0)) + "\n")
         if traces:
             rng = np.random.default_rng(len(variant))
@@ -44,8 +47,11 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
     return w.run_id
 
 
-def _policy(store, agent, success, run_id=None):
-    with store.write("policy", schema_version=1, config=BASE, run_id=run_id) as w:
+def _policy(store, agent, success=(0.5,), run_id=None, seed=0, train_size=15, split_id=0, preset="quick"):
+    cfg = json.loads(json.dumps(BASE))
+    cfg.update(seed=seed, preset_name=preset)
+    cfg["cabinets"].update(split="train", train_size=train_size, split_id=split_id)
+    with store.write("policy", schema_version=1, config=cfg, run_id=run_id) as w:
         rows = ["env_steps,eval_success,eval_return"] + [f"{1000 * (i + 1)},{s},{-50 + 10 * s}" for i, s in enumerate(success)]
         (w.dir / "metrics.csv").write_text("\n".join(rows) + "\n")
         w.extra.update(agent=agent)
@@ -55,21 +61,27 @@ def _policy(store, agent, success, run_id=None):
 @pytest.fixture
 def store(tmp_path):
     s = ArtifactStore(tmp_path)
+    old_policy = _policy(s, "floating_gripper", [0.0, 0.1], run_id="p0-old")
+    skill5 = _policy(s, "floating_gripper", train_size=5)
+    skill_split1 = _policy(s, "floating_gripper", split_id=1)
+    skill = _policy(s, "floating_gripper", [0.1, 0.5, 0.8], run_id="p1-new")  # the newest: Fig. 4's curve
+    sac_policy = _policy(s, "mobile_panda", [0.0, 0.0, 0.1])
     ids = dict(
-        stale=_results(s, "ee-s", "test", [0.1, 0.1], [190, 190], run_id="r0-stale"),  # superseded below
-        ee_train=_results(s, "ee-s", "train", [0.9, 0.8], [70, 80]),
-        ee_test=_results(s, "ee-s", "test", [0.8, 0.6], [100, 110], run_id="r1-new"),
-        ee_test5=_results(s, "ee-s", "test", [0.3, 0.2], [180, 170], train_size=5),
-        split1=_results(s, "ee-s", "test", [0.5, 0.7], [120, 130], split_id=1),
-        robot_train=_results(s, "robot-s", "train", [0.6], [90], controller="qp"),
-        robot_test=_results(s, "robot-s", "test", [0.5], [120], controller="qp", traces=True,
-                            ee_pos_err_cm=0.42, max_qdot=1.5),
-        robot_ik=_results(s, "robot-s", "test", [0.2, 0.4], [150, 160], controller="ik", ee_pos_err_cm=2.5),
-        robot_locked=_results(s, "robot-s", "test", [0.4], [130], controller="qp", locked=["right_panda_joint4"]),
-        sac=_results(s, "sac-robot", "test", [0.0, 0.1], [200, 195], traces=True),
-        old_policy=_policy(s, "floating_gripper", [0.0, 0.1], run_id="p0-old"),
-        policy=_policy(s, "floating_gripper", [0.1, 0.5, 0.8], run_id="p1-new"),
-        sac_policy=_policy(s, "mobile_panda", [0.0, 0.0, 0.1]),
+        stale=_results(s, "ee-s", "test", [0.1, 0.1], [190, 190], run_id="r0-stale", skill=skill),  # superseded below
+        ee_train=_results(s, "ee-s", "train", [0.9, 0.8], [70, 80], skill=skill, episodes=10),
+        ee_test=_results(s, "ee-s", "test", [0.8, 0.6], [100, 110], run_id="r1-new", skill=skill, episodes=10),
+        ee_test5=_results(s, "ee-s", "test", [0.3, 0.2], [180, 170], skill=skill5, episodes=10),
+        split1=_results(s, "ee-s", "test", [0.5, 0.7], [120, 130], skill=skill_split1, episodes=10),
+        robot_train=_results(s, "robot-s", "train", [0.6], [90], controller="qp", skill=skill, episodes=10),
+        robot_test=_results(s, "robot-s", "test", [0.5], [120], controller="qp", traces=True, skill=skill,
+                            episodes=10, ee_pos_err_cm=0.42, max_qdot=1.5),
+        robot_ik=_results(s, "robot-s", "test", [0.2, 0.4], [150, 160], controller="ik", ee_pos_err_cm=2.5,
+                          skill=skill, episodes=10),
+        robot_locked=_results(s, "robot-s", "test", [0.4], [130], controller="qp", locked=["right_panda_joint4"],
+                              skill=skill, episodes=10),
+        sac=_results(s, "sac-robot", "test", [0.0, 0.1], [200, 195], traces=True, skill=sac_policy, episodes=10),
+        oracle=_results(s, "robot-s", "test", [1.0], [60], controller="qp", episodes=10),
+        old_policy=old_policy, policy=skill, sac_policy=sac_policy,
     )
     return s, ids
 
@@ -94,17 +106,22 @@ def test_report_tables_figures_and_provenance(store, capsys):
     s, ids = store
     art, text = _run(s)
     table_i = _section(text, "Table I")
-    # ee-s: train seeds 0.9/0.8, lengths 70/80 -> ± 12.706*0.0707/1.414; test seeds 0.8/0.6 -> 0.70 ± 1.27.
-    assert "| ee-s | 0.85 ± 0.64 | 0.70 ± 1.27 | 75.0 ± 63.5 | 105.0 ± 63.5 | 4 / 4 | 0.86 / 0.63 | 77 / 101 |" in table_i
-    assert "| robot-s | 0.60 | 0.50 | 90.0 | 120.0 | 2 / 2 | 0.83 / 0.61 | 90 / 114 |" in table_i  # one seed: no CI
-    assert "| sac-robot | — | 0.05 ± 0.64 | — | 197.5 ± 31.8 | — / 4 |" in table_i
-    assert table_i.count("| robot-s |") == 1  # the ik and locked-joint runs go to the ablations
-    assert ids["stale"] not in text and "0.10 ± 0.00" not in table_i  # the newer ee-s test run superseded it
-    assert "| 1 | ee-s | — | 0.60 ± 1.27 |" in _section(text, "Random splits") and "0.93 / 0.59" in text
-    assert "| ee-s | 0.25 ± 0.64 | 0.70 ± 1.27 |" in _section(text, "Training-set size")
+    # One skill: Wilson across its episodes (ee-s train: 17 of 20; test: 14 of 20). Lengths: t across eval seeds.
+    assert "| ee-s | quick | 0.85 [0.64, 0.95] | 0.70 [0.48, 0.85] | 75.0 ± 63.5 | 105.0 ± 63.5 | 1 x 20 / 1 x 20 |" \
+        " 0.86 / 0.63 | 77 / 101 |" in table_i
+    assert "| robot-s | quick | 0.60 [0.31, 0.83] | 0.50 [0.24, 0.76] | 90.0 | 120.0 | 1 x 10 / 1 x 10 |" in table_i
+    assert "| sac-robot | quick | — | 0.05 [0.01, 0.24] | — | 197.5 ± 31.8 | — / 1 x 20 |" in table_i
+    assert table_i.count("| robot-s |") == 1  # the ik, locked-joint and oracle runs go elsewhere
+    assert "1.00" not in table_i  # the oracle's result never reaches Table I
+    assert ids["stale"] not in text and "0.10" not in table_i  # the newer ee-s test run superseded it
+    assert "| 1 | ee-s | — | 0.60 [0.39, 0.78] |" in _section(text, "Random splits") and "0.93 / 0.59" in text
+    assert "| ee-s | 0.25 [0.11, 0.47] (1 x 20) | 0.70 [0.48, 0.85] (1 x 20) |" in _section(text, "Training-set size")
+    oracle = _section(text, "The scripted oracle")
+    assert "| robot-s | qp | — | test | 1.00 [0.72, 1.00] | 1 x 10 | 60.0 |" in oracle
     ablation = _section(text, "Controllers")
-    assert "| qp | test | 0.50 | 120.0 | 0.42 | 1.50 |" in ablation and "| ik | test | 0.30 ± 1.27 | 155.0 ± 63.5 | 2.50 | — |" in ablation
-    assert "right_panda_joint4 (qp) | test | 0.40 |" in ablation
+    assert "| qp | test | 0.50 [0.24, 0.76] | 1 x 10 | 120.0 | 0.42 | 1.50 |" in ablation
+    assert "| ik | test | 0.30 [0.15, 0.52] | 1 x 20 | 155.0 ± 63.5 | 2.50 | — |" in ablation
+    assert "right_panda_joint4 (qp) | test | 0.40 [" in ablation
     assert "robot-s (test)" in _section(text, "Joint velocities") and "sac-robot (test)" in text
     for name in ("learning_curves.png", "train_size.png", "joint_velocities.png"):
         assert f"]({name})" in text
@@ -113,7 +130,7 @@ def test_report_tables_figures_and_provenance(store, capsys):
             im.verify()
     provenance = _section(text, "Provenance")
     for key in ("ee_train", "ee_test", "ee_test5", "split1", "robot_test", "robot_ik", "robot_locked", "sac", "policy",
-                "sac_policy"):
+                "sac_policy", "oracle"):
         assert f"`{ids[key]}`" in provenance, key
     assert ids["old_policy"] not in text
     assert f"decoup report outputs_dir={s.root}" in text
@@ -122,19 +139,47 @@ def test_report_tables_figures_and_provenance(store, capsys):
     assert "Table I" in out and "report.md" in out
 
 
+def test_two_evaluations_of_one_skill_are_one_training_seed(tmp_path):
+    """Re-evaluating a skill with another top-level seed adds no training seed: the newest evaluation is the cell.
+    The training seed, training-set size and split come from the skill's artifact, not the eval command."""
+    s = ArtifactStore(tmp_path)
+    skill = _policy(s, "floating_gripper", seed=3)
+    _results(s, "ee-s", "test", [0.2], [150], skill=skill, eval_seed=0, episodes=10)
+    newer = _results(s, "ee-s", "test", [0.9], [60], skill=skill, eval_seed=1, train_size=5, split_id=2, episodes=10)
+    results, _ = report.load_results(s)
+    assert len(results) == 1
+    (r,) = results
+    assert (r.id, r.seed, r.train_size, r.split_id, r.recipe) == (newer, 3, 15, 0, "quick")
+    other = _policy(s, "floating_gripper", seed=4)
+    _results(s, "ee-s", "test", [0.5], [100], skill=other, episodes=10)
+    cell = report._one(report.load_results(s)[0], variant="ee-s", split="test")
+    assert len(cell.members) == 2 and cell.agg["training_seeds"] == [3, 4]
+    assert report.fmt_n(cell) == "2 x 10" and cell.agg["success_rate"] == pytest.approx(0.7)
+
+
+def test_recipes_make_separate_rows(tmp_path):
+    s = ArtifactStore(tmp_path)
+    for preset, rate in (("quick", 0.9), ("paper", 0.1)):
+        skill = _policy(s, "floating_gripper", preset=preset)
+        _results(s, "ee-s", "test", [rate], [100], skill=skill, episodes=10)
+    _, text = _run(s)
+    table_i = _section(text, "Table I")
+    assert "| ee-s | paper | — | 0.10 [" in table_i and "| ee-s | quick | — | 0.90 [" in table_i
+
+
 def test_missing_inputs_name_their_commands(tmp_path):
     s = ArtifactStore(tmp_path)
-    _results(s, "ee-s", "test", [0.8, 0.6], [100, 110])
+    _results(s, "ee-s", "test", [0.8, 0.6], [100, 110], skill=_policy(s, "floating_gripper"), episodes=10)
     with s.write("results", schema_version=1, config=BASE) as w:  # an older eval's artifact: no train_size
         (w.dir / "eval_info.json").write_text(json.dumps(dict(variant="ee-s", split="test", aggregated={})))
     bad = w.run_id
     art, text = _run(s)
-    assert "| ee-s | — | 0.70 ± 1.27 |" in text
-    for needle in ("decoup train-rl --agent floating_gripper", "decoup train-rl --agent mobile_panda",
+    assert "| ee-s | quick | — | 0.70 [0.48, 0.85] |" in text
+    for needle in ("decoup train-rl --agent mobile_panda",
                    "Fewer than two training-set sizes", "No results on the random splits", "No robot-s results",
                    "No joint-velocity traces", f"`{bad}` (KeyError"):
         assert needle in text, needle
-    assert not list(art.path.glob("*.png"))
+    assert [p.name for p in art.path.glob("*.png")] == ["learning_curves.png"]  # the one figure with its input
 
 
 def test_empty_store_is_one_line_exit_2(tmp_path):
@@ -146,9 +191,11 @@ def test_training_seeds_are_pooled_with_a_ci(tmp_path):
     from decoup.stages.report import Result, _one
 
     rs = [Result(id=f"r{s}", path=tmp_path, variant="ee-s", controller=None, split="test", train_size=5, split_id=0,
-                 locked=(), agg=dict(success_rate=x, mean_length=100.0, episodes=10), seed=s)
+                 locked=(), agg=dict(success_rate=x, mean_length=100.0, episodes=10), skill=f"p{s}", seed=s)
           for s, x in ((0, 0.5), (1, 0.7), (2, 0.6))]
     cell = _one(rs, variant="ee-s", split="test")
     assert cell.agg["success_rate"] == pytest.approx(0.6)
     assert cell.agg["success_ci95"] == pytest.approx(4.303 * 0.1 / np.sqrt(3), rel=1e-3)
     assert cell.agg["episodes"] == 30 and cell.id == "r0, r1, r2"
+    half = 4.303 * 0.1 / np.sqrt(3)
+    assert report.fmt_success(cell) == f"0.60 [{0.6 - half:.2f}, {0.6 + half:.2f}]" and report.fmt_n(cell) == "3 x 10"

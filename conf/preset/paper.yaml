@@ -1,5 +1,6 @@
 # @package _global_
-# The paper's budgets (3M env steps, 3 seeds x 100 episodes). Hours to days on CPU; use sim=gpu on a GPU.
+# The paper's recipe: pure SAC (no demonstrations, no relative features, no LayerNorm critics) for the skill and
+# for SAC-robot, at its budgets (3M env steps, 3 seeds x 100 episodes). Hours to days on CPU; use sim=gpu on a GPU.
 preset_name: paper
 robot:
   camera: {width: 128, height: 128}
@@ -12,6 +13,9 @@ rl:
   eval_every: 100000
   eval_episodes: 30
   checkpoint_every: 50000
+  demo_episodes: 0
+  relative_features: false
+  critic_layer_norm: false
 eval:
   episodes: 100
   seeds: [0, 1, 2]

@@ -38,4 +38,4 @@ il:
   samples: 2
   checkpoint_every: 3
 pipeline:
-  test_episodes: 1
+  heldout_episodes: 1

@@ -32,7 +32,7 @@ class OneLineParser(argparse.ArgumentParser):
 Flag = tuple[str, str, str]
 
 CABINET_FLAGS: list[Flag] = [
-    ("--split", "cabinets.split", "cabinet split: train | test | all"),
+    ("--split", "cabinets.split", "cabinet split: train | val (tuning) | test (reporting only) | all"),
     ("--train-size", "cabinets.train_size", "training cabinets used: 5 | 10 | 15"),
     ("--split-id", "cabinets.split_id", "0: the fixed split; 1-3: the paper's random splits (Table II)"),
     ("--source", "cabinets.source", "procedural (the embedded default) | partnet"),
@@ -149,7 +149,7 @@ COLLECT_FLAGS: list[Flag] = [
 
 VISION_FLAGS: list[Flag] = [
     ("--dataset", "vision.dataset", "dataset artifact to train on (run id, path, latest)"),
-    ("--test-dataset", "vision.test_dataset", "held-out dataset artifact for the metrics"),
+    ("--heldout-dataset", "vision.heldout_dataset", "held-out dataset artifact for the metrics (val cabinets)"),
     ("--members", "vision.members", "PointNets per ensemble"),
     ("--epochs", "vision.epochs", "training epochs per member (early stopping on validation loss)"),
 ]

@@ -4,8 +4,11 @@
 
 C = diag(c_base I4, c_arm I7). With the look-ahead flag z (can the arm alone reach the gripper's pose k steps
 ahead?): z = 1 -> c_base = ω1, c_arm = ω2 (keep the base still); z = 0 -> c_base = ω2, c_arm = ω1 (move the base).
-When the equality cannot hold within the bounds, the QP is solved again with the equality as a soft task
-(weight `soft_weight`): the closest feasible motion, never an exception.
+When the equality cannot hold within the bounds, the step is the closest feasible motion, in two stages: the
+least-squares tracking error within the bounds, min |J q̇ − ẋ|², fixes the nearest reachable twist ẋ* = J q̇₁;
+then the paper's QP with ẋ* as its equality picks the cheapest motion (min q̇ᵀ C q̇) among those reaching it.
+Weighting the error against the cost in one QP instead would trade tracking for cost wherever the arm is the
+expensive side. Never an exception.
 
 Joint position limits (given the joint positions q and the control step dt) tighten the velocity bounds so that
 one step cannot carry a joint past its limit: (lower - q)/dt <= q̇ <= (upper - q)/dt, never excluding q̇ = 0. A
@@ -38,7 +41,7 @@ class QPResult:
 
 class WholeBodyController:
     def __init__(self, vel_limit: np.ndarray, kind: str = "qp", omega1: float = 20.0, omega2: float = 0.1,
-                 soft_weight: float = 1e3, locked: list[int] | tuple[int, ...] = (),
+                 locked: list[int] | tuple[int, ...] = (),
                  position_limits: tuple[np.ndarray, np.ndarray] | None = None, dt: float = 0.05):
         import placo
 
@@ -48,7 +51,7 @@ class WholeBodyController:
         self.kind = kind
         self.limit = np.array(vel_limit, dtype=float).copy()
         self.limit[list(locked)] = 0.0  # a locked joint has zero velocity bounds
-        self.omega1, self.omega2, self.soft_weight = omega1, omega2, soft_weight
+        self.omega1, self.omega2 = omega1, omega2
         self.position_limits, self.dt = position_limits, dt
 
     def bounds(self, q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -76,24 +79,29 @@ class WholeBodyController:
             feasible = bool(np.allclose(J @ qdot, xdot, atol=1e-4))
             return QPResult(qdot, feasible, time.perf_counter() - t0, c_base, c_arm)
         cost = np.sqrt(np.r_[np.full(N_BASE, c_base), np.full(N_ARM, c_arm)])
+        feasible = True
         try:
-            qdot = self._qp(J, xdot, cost, lo, hi, hard=True)
-            feasible = True
+            qdot = self._qp(J, xdot, cost, lo, hi)
         except RuntimeError:  # placo's QPError: the equality cannot hold within the bounds
-            qdot = self._qp(J, xdot, cost, lo, hi, hard=False)
             feasible = False
+            nearest = np.clip(self._qp(J, xdot, None, lo, hi), lo, hi)  # stage 1: the closest reachable twist
+            try:
+                qdot = self._qp(J, J @ nearest, cost, lo, hi)  # stage 2: the cheapest motion reaching it
+            except RuntimeError:  # within solver tolerance of the bounds: stage 1's motion reaches it too
+                qdot = nearest
         return QPResult(np.clip(qdot, lo, hi), feasible, time.perf_counter() - t0, c_base, c_arm)
 
-    def _qp(self, J, xdot, cost, lo, hi, hard: bool) -> np.ndarray:
+    def _qp(self, J, xdot, cost, lo, hi) -> np.ndarray:
+        """min q̇ᵀ diag(cost²) q̇ s.t. J q̇ = xdot, within the bounds; cost None: min |J q̇ − xdot|² instead."""
         problem = self.placo.Problem()
         x = problem.add_variable(N_BASE + N_ARM)
         track = problem.add_constraint(x.expr().left_multiply(J) == xdot)
-        if hard:
-            track.configure("hard")
+        if cost is None:
+            track.configure("soft", 1.0)
         else:
-            track.configure("soft", self.soft_weight)
-        problem.add_constraint(x.expr().left_multiply(np.diag(cost)) == np.zeros(N_BASE + N_ARM)).configure(
-            "soft", 1.0)
+            track.configure("hard")
+            problem.add_constraint(x.expr().left_multiply(np.diag(cost)) == np.zeros(N_BASE + N_ARM)).configure(
+                "soft", 1.0)
         problem.add_constraint(x.expr() <= hi)
         problem.add_constraint(x.expr() >= lo)
         problem.solve()

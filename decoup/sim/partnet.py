@@ -166,6 +166,13 @@ def find_urdf(root: Path, cid: str) -> Path:
     return found[0]
 
 
+def sides(cab_cfg) -> dict[str, str]:
+    """Cabinet id -> train | test: a seeded permutation of the 25 ids per split id (15 train, 10 test)."""
+    ids = list(json.loads(info_path().read_text()))
+    perm = [ids[i] for i in np.random.default_rng(1000 + cab_cfg.split_id).permutation(len(ids))]
+    return {cid: "train" if k < N_TRAIN else "test" for k, cid in enumerate(perm)}
+
+
 def select(cab_cfg) -> list[PartnetCabinet]:
     root = Path(cab_cfg.root).expanduser()
     if not root.is_dir():
@@ -178,8 +185,11 @@ def select(cab_cfg) -> list[PartnetCabinet]:
         raise UserError(f"unknown PartNet-Mobility cabinet id '{unknown[0]}'",
                         f"use ids from {INFO_JSON} (e.g. {', '.join(list(info)[:3])})")
     if not cab_cfg.ids:
-        rng = np.random.default_rng(1000 + cab_cfg.split_id)
-        perm = [ids[i] for i in rng.permutation(len(ids))]
-        ids = perm[:N_TRAIN][: cab_cfg.train_size] if cab_cfg.split == "train" else \
-            perm[N_TRAIN:] if cab_cfg.split == "test" else perm
+        if cab_cfg.split == "val":
+            raise UserError("the PartNet-Mobility cabinets have no val split (15 train, 10 test)",
+                            "tune on the procedural val split (cabinets=procedural --split val)")
+        side = sides(cab_cfg)
+        ids = [i for i in side if cab_cfg.split == "all" or side[i] == cab_cfg.split]
+        if cab_cfg.split == "train":
+            ids = ids[: cab_cfg.train_size]
     return [parse(i, find_urdf(root, i), float(info[i]["scale"])) for i in ids]

@@ -23,11 +23,12 @@ from pathlib import Path
 import torch
 from rich.console import Console
 
-from decoup import config, threads
+from decoup import config, seeds, threads
 from decoup.artifacts import ArtifactStore
 from decoup.errors import UserError
 from decoup.processes import claim, die_with_parent
 from decoup.progress import progress
+from decoup.sim import catalog
 from decoup.sim.state import DYNAMIC, LAYOUT, OBJECT_FIELDS, ROBOT_LAYOUT, STATIC
 
 KIND = "dataset"
@@ -66,7 +67,7 @@ def run_key(cfg) -> str:
 
 def episode_reset(cfg, e: int, n_cabinets: int) -> tuple[int, dict]:
     """Episode e's reset seed and options (its cabinet), as collect runs it."""
-    return cfg.seed * 1_000_003 + e, dict(reconfigure=True, cabinet_index=e % n_cabinets)
+    return seeds.collect(cfg.seed, e), dict(reconfigure=True, cabinet_index=e % n_cabinets)
 
 
 def shard_plan(cfg) -> list[list[int]]:
@@ -80,7 +81,6 @@ class ShardMaker:
     def __init__(self, cfg, store_root: Path):
         from decoup.control.sync import OracleDriver, PolicyDriver, RobotTracker
         from decoup.rl import policy as policy_mod
-        from decoup.sim import catalog
         from decoup.sim.env import make_env, reference_drive
         from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
         from decoup.sim.oracle import Oracle
@@ -167,8 +167,8 @@ def _worker(args):
 
 def run(cfg) -> int:
     if cfg.cabinets.split == "all":
-        raise UserError("collect needs cabinets.split=train (vision training) or test (evaluation-only data)",
-                        "pass --split train or --split test")
+        raise UserError("collect needs cabinets.split=train (training data), val (held-out data for tuning) or "
+                        "test (evaluation-only data)", "pass --split train, --split val or --split test")
     console = Console(stderr=True)
     store = ArtifactStore(config.outputs_dir(cfg))
     if cfg.collect.skill != "oracle":  # fail before any work when the skill is missing or incompatible
@@ -235,7 +235,8 @@ def _publish(cfg, store, paths, plan, wall, work) -> int:
             demos=cfg.collect.demos), indent=1))
         w.metrics.update(frames=frames, episodes=cfg.collect.episodes, success_rate=successes / cfg.collect.episodes,
                          wall_s=round(wall, 1), frames_per_s_wall=round(frames / max(wall, 1e-6), 2))
-        w.extra.update(state_layout=LAYOUT.version, split=cfg.cabinets.split, frames=frames, demos=cfg.collect.demos)
+        w.extra.update(state_layout=LAYOUT.version, split=cfg.cabinets.split, frames=frames, demos=cfg.collect.demos,
+                       cabinets=[s.id for s in catalog.select(cfg.cabinets)])
         if cfg.collect.demos:
             w.extra.update(robot_state_layout=ROBOT_LAYOUT.version)
     shutil.rmtree(work, ignore_errors=True)

@@ -7,7 +7,7 @@ body cameras), `sac-robot` (a policy trained on the robot itself), and `bc-robot
 an il-policy artifact of `decoup train-il` drives the robot from its point cloud and proprioception). The skill is
 a policy artifact or the oracle.
 
-Episode i of seed s uses reset seed s * 100000 + i and cabinet i mod n of the split (target drawer drawn from
+Episode i of seed s uses reset seed `seeds.evaluation(s, i)` and cabinet i mod n of the split (target drawer drawn from
 the seed), so `eval.workers` processes give the same records as one. Artifact `results`: episodes.jsonl (one
 record per episode: seed, cabinet, success, length, return, final opening, the fingers' closest approach to the
 handle and whether they grasped it, controller metrics), eval_info.json (aggregates;
@@ -24,27 +24,18 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from decoup import config, threads
-from decoup.artifacts import ArtifactStore
+from decoup import config, seeds, threads
+from decoup.artifacts import PRODUCERS, ArtifactStore
 from decoup.errors import UserError
 from decoup.progress import progress
 from decoup.sim import catalog
 from decoup.sim.episode import EpisodeTally
 from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
 from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
+from decoup.stats import mean_ci95
 
 KIND = "results"
 SCHEMA_VERSION = 2
-T_975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
-
-
-def mean_ci95(values: list[float]) -> tuple[float, float]:
-    """Mean and half-width of the 95% t-interval (nan with one value)."""
-    x = np.asarray(values, dtype=float)
-    if len(x) < 2:
-        return float(x.mean()) if len(x) else float("nan"), float("nan")
-    t = T_975.get(len(x) - 1, 1.96)
-    return float(x.mean()), float(t * x.std(ddof=1) / np.sqrt(len(x)))
 
 
 def per_seed(episodes: list[dict], seeds: list[int]) -> list[dict]:
@@ -121,7 +112,30 @@ def check(cfg, store) -> tuple[str, str]:
             raise UserError("the oracle reads the simulator, not the state: state=vision needs a policy",
                             "pass --policy latest (a train-rl artifact)")
         train_vision.load(store, cfg.eval.vision)
+    upstream = {"vision": cfg.eval.vision} if cfg.eval.state == "vision" else {}
+    if ref != "oracle":
+        upstream["il-policy" if cfg.eval.il_policy else "policy"] = ref
+    check_unseen(cfg, store, upstream)
     return variant_name(cfg, agent, getattr(pol, "algo", None)), ref
+
+
+def check_unseen(cfg, store, upstream: dict[str, str]) -> None:
+    """Off the train split, the cabinets must be unseen by every model behind the skill (their manifests'
+    `trained_on`): a policy trained under split 0 and tested under --split-id 1 would meet 6 of its own."""
+    if cfg.cabinets.split == "train":
+        return
+    ids = {s.id for s in catalog.select(cfg.cabinets)}
+    for kind, ref in upstream.items():
+        art = store.resolve(kind, ref, verify=False)
+        seen = art.manifest.get("trained_on")
+        if seen is None:
+            raise UserError(f"{kind} {art.id} does not record the cabinets it trained on",
+                            f"make it again with this decoup ('{PRODUCERS[kind]}')")
+        both = sorted(ids & set(seen))
+        if both:
+            raise UserError(f"{kind} {art.id} trained on {len(both)} of these {cfg.cabinets.split} cabinets "
+                            f"({', '.join(both[:3])}): they are not unseen",
+                            "evaluate under the split it trained for (its cabinets.split_id), or use --split train")
 
 
 class Evaluator:
@@ -174,7 +188,7 @@ class Evaluator:
         """(record, trace) of episode i of seed s; trace: per-step joint velocities and hand positions (robot)."""
         cfg = self.cfg
         ci = i % len(self.specs)
-        seed = s * 100_000 + i
+        seed = seeds.evaluation(s, i)
         options = dict(reconfigure=True, cabinet_index=ci)
         rec = self._recording(record_stem, s, i, seed, ci) if record_stem is not None else None
         if self.tracker is not None:

@@ -1,6 +1,6 @@
 """`decoup pipeline`: the whole experiment on one configuration, each step skipped when it is up to date.
 
-    train-rl (floating gripper) [+ train-rl (SAC-robot)] -> collect (train split) [+ collect (test split)]
+    train-rl (floating gripper) [+ train-rl (SAC-robot)] -> collect (train split) [+ collect (val split)]
         -> train-vision [-> collect demonstrations -> train-il bc|bcq] -> eval (each variant x split) -> report
 
 The IL baselines (bc-robot, bcq-robot) run only when pipeline.variants names them.
@@ -128,14 +128,14 @@ def run(cfg) -> int:
         skill = policy if cfg.collect.skill != "oracle" else "oracle"
         parents = {} if skill == "oracle" else {"policy": policy}
         dataset = p.run(Step("collect", "collect", "dataset", COLLECT, train | {"collect.skill": skill}, parents))
-        test_ds = ""
-        if cfg.pipeline.test_episodes:
-            test_ds = p.run(Step("collect (test cabinets)", "collect", "dataset", COLLECT,
-                                 {"cabinets.split": "test", "collect.skill": skill,
-                                  "collect.episodes": cfg.pipeline.test_episodes}, parents))
+        heldout = ""
+        if cfg.pipeline.heldout_episodes:  # the vision metrics on unseen cabinets: val, never test
+            heldout = p.run(Step("collect (val cabinets)", "collect", "dataset", COLLECT,
+                                 {"cabinets.split": "val", "collect.skill": skill,
+                                  "collect.episodes": cfg.pipeline.heldout_episodes}, parents))
         vision = p.run(Step("train-vision", "train_vision", "vision", ("seed", "vision"),
-                            {"vision.dataset": dataset, "vision.test_dataset": test_ds},
-                            dict(dataset=dataset, test_dataset=test_ds)))
+                            {"vision.dataset": dataset, "vision.heldout_dataset": heldout},
+                            dict(dataset=dataset, heldout_dataset=heldout)))
     il = {}  # BC-robot / BCQ-robot: demonstrations of the decoupled system, then offline training
     il_algos = [v.split("-")[0] for v in variants if v in IL_VARIANTS]
     if il_algos:

@@ -1,8 +1,9 @@
 """`decoup report`: the paper's tables and figures as one Markdown report, gathered from the store's artifacts.
 
-Reads every `results` artifact (of each configuration the newest wins: later runs supersede earlier ones) and
-the newest `policy` artifact of each agent, and publishes a `report` artifact: report.md and the PNGs it links.
-A section whose inputs are missing says which command produces them; every number is traced to its artifact.
+Reads every `results` artifact (of each measurement the newest wins: later runs supersede earlier ones; the skill's
+training seed, recipe, training-set size and split come from the skill's own artifact, so re-evaluating one skill
+never adds a training seed; oracle results get their own table) and the newest `policy` artifact of each agent,
+and publishes a `report` artifact: report.md and the PNGs it links. A section whose inputs are missing says which command produces them; every number is traced to its artifact.
 """
 
 from __future__ import annotations
@@ -22,12 +23,14 @@ from decoup import config
 from decoup.artifacts import Artifact, ArtifactStore
 from decoup.errors import UserError
 from decoup.sim.joints import ARM_JOINTS
+from decoup.stats import mean_ci95, wilson
 
 KIND = "report"
 SCHEMA_VERSION = 1
 VARIANTS = ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot", "bc-robot", "bcq-robot"]
 TRACKED = ("robot-s", "robot-v")  # the variants that reach the robot through a whole-body controller
 CONTROLLERS = ["qp", "qp_uniform", "ik"]
+SPLITS = ["train", "val", "test"]
 AGENTS = {"floating_gripper": "floating gripper (ours)", "mobile_panda": "mobile Panda (SAC-robot)"}
 
 # The paper's Table I, "Task success rates of different approaches": (success train, success test,
@@ -50,7 +53,8 @@ CONTROLLER_METRICS = [("ee_pos_err_cm", "EE err (cm)", "{:.2f}"), ("ee_rot_err_d
 
 @dataclass(frozen=True)
 class Result:
-    """One `results` artifact, reduced to what the report groups and prints."""
+    """One `results` artifact, reduced to what the report groups and prints. Where a learned skill made it, the
+    training seed, recipe, training-set size and split come from that skill's own artifact, not the eval command."""
 
     id: str
     path: Path
@@ -61,40 +65,68 @@ class Result:
     split_id: int
     locked: tuple[str, ...]
     agg: dict
-    seed: int = 0  # the training seed (the run's top-level seed); one result per seed, pooled by `_one`
+    skill: str = "oracle"  # the policy or il-policy id, or "oracle" (the scripted opener)
+    seed: int | None = None  # the skill's training seed (None for the oracle)
+    recipe: str = ""  # the preset the skill was trained with (quick: ours, paper: the paper's)
+    pooled: tuple[Result, ...] = ()  # a cell pooled over training seeds: its members
+
+    @property
+    def learned(self) -> bool:
+        return self.skill != "oracle"
 
     @property
     def group(self) -> tuple:
-        return self.variant, self.controller, self.split, self.train_size, self.split_id, self.locked, self.seed
+        """Results of one group are one measurement: the newest wins (two evaluations of a policy count once)."""
+        return (self.variant, self.controller, self.split, self.train_size, self.split_id, self.locked, self.learned,
+                self.recipe, self.seed)
 
     @property
     def label(self) -> str:
         ctrl = f" ({self.controller})" if self.controller else ""
         locked = f", locked {','.join(self.locked)}" if self.locked else ""
-        return f"{self.variant}{ctrl}, {self.split}, {self.train_size} cabinets, split {self.split_id}{locked}"
+        skill = "oracle" if not self.learned else f"{self.recipe} recipe, training seed {self.seed}"
+        return f"{self.variant}{ctrl}, {self.split}, {self.train_size} cabinets, split {self.split_id}{locked}, {skill}"
 
     @property
     def main(self) -> bool:
-        """Counts for Tables I/II and Fig. 5: the full robot under the paper's QP controller."""
-        return not self.locked and (self.variant not in TRACKED or self.controller == "qp")
+        """Counts for Tables I/II and Fig. 5: a learned skill, the full robot under the paper's QP controller."""
+        return self.learned and not self.locked and (self.variant not in TRACKED or self.controller == "qp")
+
+    @property
+    def members(self) -> tuple[Result, ...]:
+        return self.pooled or (self,)
 
 
-def _result(art: Artifact) -> Result:
+def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, int]:
+    """(training seed, recipe, train_size, split_id) of a skill artifact; an il-policy's cabinets are its dataset's."""
+    art = store.resolve(kind, ref, verify=False)
+    cfg = art.manifest["config"]
+    cabinets = cfg["cabinets"]
+    if kind == "il-policy":
+        cabinets = store.resolve("dataset", art.manifest["parents"]["dataset"], verify=False).manifest["config"]["cabinets"]
+    return int(cfg["seed"]), str(cfg.get("preset_name", "")), int(cabinets["train_size"]), int(cabinets["split_id"])
+
+
+def _result(art: Artifact, store: ArtifactStore) -> Result:
     info = json.loads(art.file("eval_info.json").read_text())
-    return Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
-                  split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
-                  locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"],
-                  seed=int(art.manifest.get("config", {}).get("seed", 0)))
+    r = Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
+               split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
+               locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"], skill=info["skill"])
+    if not r.learned:
+        return r
+    kind = "il-policy" if r.variant in ("bc-robot", "bcq-robot") else "policy"
+    seed, recipe, train_size, split_id = _trained(store, kind, r.skill)
+    return replace(r, seed=seed, recipe=recipe, train_size=train_size, split_id=split_id)
 
 
 def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
-    """The newest result of each configuration, and one note per artifact that could not be read."""
+    """The newest result of each group, and one note per artifact that could not be read."""
     newest: dict[tuple, Result] = {}
     skipped = []
     for art in store.list("results"):  # oldest first, so a later run replaces an earlier one
         try:
-            r = _result(art)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+            r = _result(art, store)
+        except (OSError, ValueError, KeyError, TypeError, UserError) as exc:
             skipped.append(f"`{art.id}` ({type(exc).__name__}: {exc})")
             continue
         newest[r.group] = r
@@ -117,6 +149,33 @@ def fmt(mean, ci=None, digits: int = 2) -> str:
     return f"{m:.{digits}f}" + (f" ± {c:.{digits}f}" if np.isfinite(c) else "")
 
 
+def success_interval(r: Result) -> tuple[float, float, float]:
+    """(rate, low, high): across training seeds (t) where the cell pools several, else Wilson across episodes."""
+    rates = [_num(m.agg.get("success_rate")) for m in r.members]
+    if len(rates) > 1:
+        mean, half = mean_ci95(rates)
+        return mean, max(0.0, mean - half), min(1.0, mean + half)
+    n = int(r.agg.get("episodes", 0))
+    lo, hi = wilson(int(round(rates[0] * n)), n)
+    return rates[0], lo, hi
+
+
+def fmt_success(r: Result | None) -> str:
+    """'0.93 [0.88, 0.96]', or '—' without a result."""
+    if r is None:
+        return "—"
+    rate, lo, hi = success_interval(r)
+    return "—" if not np.isfinite(rate) else f"{rate:.2f} [{lo:.2f}, {hi:.2f}]" if np.isfinite(lo) else f"{rate:.2f}"
+
+
+def fmt_n(r: Result | None) -> str:
+    """Policies x episodes behind a cell: '3 x 30'."""
+    if r is None:
+        return "—"
+    eps = sorted({int(m.agg.get("episodes", 0)) for m in r.members})
+    return f"{len(r.members)} x {eps[0] if len(eps) == 1 else f'{eps[0]}-{eps[-1]}'}"
+
+
 def md_table(header: list[str], rows: list[list[str]]) -> list[str]:
     def line(cells):
         return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"  # '|' in '|q̇|' would split a cell
@@ -131,7 +190,12 @@ class Provenance:
         self.cites: dict[str, list[str]] = {}
         self.parents: dict[str, str] = {}
 
-    def cite(self, where: str, art_id: str, role: str) -> None:
+    def cite(self, where: str, r: Result) -> None:
+        for m in r.members:
+            self.cites.setdefault(m.id, []).append(where)
+            self.parents[f"results: {m.label}"] = m.id
+
+    def cite_artifact(self, where: str, art_id: str, role: str) -> None:
         self.cites.setdefault(art_id, []).append(where)
         self.parents[role] = art_id
 
@@ -140,27 +204,30 @@ class Provenance:
 
 
 def _split_cells(prov: Provenance, where: str, train: Result | None, test: Result | None) -> list[str]:
-    """Train success, test success, train length, test length of one row, each cited."""
+    """Train success, test success, train length, test length and n of one row, each cited."""
     for r in (train, test):
         if r is not None:
-            prov.cite(f"{where}, {r.split}", r.id, f"results: {r.label}")
+            prov.cite(f"{where}, {r.split}", r)
     agg = [r.agg if r else {} for r in (train, test)]
-    return [*(fmt(a.get("success_rate"), a.get("success_ci95")) for a in agg),
-            *(fmt(a.get("mean_length"), a.get("mean_length_ci95"), 1) for a in agg)]
+    return [fmt_success(train), fmt_success(test),
+            *(fmt(a.get("mean_length"), a.get("mean_length_ci95"), 1) for a in agg),
+            f"{fmt_n(train)} / {fmt_n(test)}"]
 
 
 def _one(results: list[Result], **want) -> Result | None:
-    """The result of one cell; runs with several training seeds pooled: mean and 95% CI across those seeds."""
-    found = find(results, **want)
+    """The result of one cell; results of several training seeds pooled: mean and 95% CI across those seeds."""
+    found = sorted(find(results, **want), key=lambda r: (r.seed is None, r.seed))
     if len(found) <= 1:
         return found[0] if found else None
-    from decoup.stages.evaluate import mean_ci95
-
     succ, succ_ci = mean_ci95([_num(r.agg.get("success_rate")) for r in found])
     length, length_ci = mean_ci95([_num(r.agg.get("mean_length")) for r in found])
     agg = dict(success_rate=succ, success_ci95=succ_ci, mean_length=length, mean_length_ci95=length_ci,
                episodes=sum(int(r.agg.get("episodes", 0)) for r in found), training_seeds=[r.seed for r in found])
-    return replace(found[0], id=", ".join(r.id for r in found), agg=agg, seed=-1)
+    for key, _, _ in CONTROLLER_METRICS:  # the pooled skills' controller figures: the worst maximum, else the mean
+        values = [_num(r.agg[key]) for r in found if key in r.agg]
+        if values:
+            agg[key] = max(values) if key.startswith("max_") else float(np.mean(values))
+    return replace(found[0], id=", ".join(r.id for r in found), agg=agg, seed=None, pooled=tuple(found))
 
 
 def _paper_cells(ref: tuple | None) -> list[str]:
@@ -173,31 +240,45 @@ PAPER_HEADER = ["paper success (train / test)", "paper length (train / test)"]
 
 
 def table_i(results: list[Result], prov: Provenance) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of Table I: the main variants on the fixed split with all 15 training cabinets."""
+    """Header and rows of Table I: learned skills on the fixed split with all 15 training cabinets, a row per
+    variant and recipe."""
     pool = [r for r in results if r.main and r.train_size == 15 and r.split_id == 0]
     rows = []
     for v in VARIANTS:
-        train, test = _one(pool, variant=v, split="train"), _one(pool, variant=v, split="test")
-        if train or test:
-            rows.append([v, *_split_cells(prov, f"Table I, {v}", train, test), _episodes_cell(train, test),
+        for recipe in sorted({r.recipe for r in find(pool, variant=v)}):
+            train = _one(pool, variant=v, recipe=recipe, split="train")
+            test = _one(pool, variant=v, recipe=recipe, split="test")
+            rows.append([v, recipe, *_split_cells(prov, f"Table I, {v}, {recipe}", train, test),
                          *_paper_cells(PAPER_TABLE_I[v])])
-    return ["variant", *SPLIT_HEADER, "episodes (train / test)", *PAPER_HEADER], rows
-
-
-def _episodes_cell(train: Result | None, test: Result | None) -> str:
-    """How many episodes each cell's rate counts: the newest result per cell wins, so a table can mix protocols
-    (the quick pipeline's 10 episodes beside a 3 x 100 run), and this column shows it."""
-    return " / ".join(str(r.agg.get("episodes", "?")) if r else "—" for r in (train, test))
+    return ["variant", "recipe", *SPLIT_HEADER, "n (train / test)", *PAPER_HEADER], rows
 
 
 def section_table_i(header: list[str], rows: list[list[str]]) -> list[str]:
     out = ["## Table I: success rate and episode length", ""]
     if not rows:
-        return out + ["No results on the fixed split (split 0) with 15 training cabinets: run `decoup eval --split "
-                      "train` and `decoup eval --split test` (add `--agent robot` for robot-s).", ""]
-    return out + ["Mean ± 95% t-interval half-width across training seeds where several were run, else across "
-                  "evaluation seeds (none with one seed); robot variants under "
-                  "the QP controller; the paper's numbers beside ours.", ""] + md_table(header, rows)
+        return out + ["No results of a learned skill on the fixed split (split 0) with 15 training cabinets: run "
+                      "`decoup eval --split train` and `decoup eval --split test` (add `--agent robot` for robot-s).", ""]
+    return out + ["Success with its 95% interval: across training seeds (t) where several skills were trained, else "
+                  "Wilson across episodes; n: skills x episodes. Length: mean ± t-interval across training seeds, "
+                  "else across evaluation seeds. Recipe: `quick` is ours (demonstrations, relative features), `paper` "
+                  "the paper's pure SAC. Robot variants under the QP controller; the paper's numbers beside ours. "
+                  "Results of the scripted oracle are in their own table.", ""] + md_table(header, rows)
+
+
+def section_oracle(results: list[Result], prov: Provenance) -> list[str]:
+    lines = ["## The scripted oracle", ""]
+    pool = sorted((r for r in results if not r.learned),
+                  key=lambda r: (r.variant, str(r.controller), r.split, r.train_size, r.split_id, r.locked))
+    if not pool:
+        return lines + ["No results of the oracle skill: `decoup eval policy=oracle` makes one.", ""]
+    rows = []
+    for r in pool:
+        prov.cite(f"oracle, {r.label}", r)
+        rows.append([r.variant, r.controller or "—", ",".join(r.locked) or "—", r.split, fmt_success(r), fmt_n(r),
+                     fmt(r.agg.get("mean_length"), r.agg.get("mean_length_ci95"), 1)])
+    return lines + ["The privileged scripted opener as the skill (it reads the simulator): an upper reference, not "
+                    "a learned result.", ""] + \
+        md_table(["variant", "controller", "locked joints", "split", "success", "n", "length"], rows)
 
 
 def section_learning_curves(policies: dict[str, Artifact], out: Path, prov: Provenance) -> list[str]:
@@ -217,7 +298,7 @@ def section_learning_curves(policies: dict[str, Artifact], out: Path, prov: Prov
             continue
         size = art.manifest.get("config", {}).get("cabinets", {}).get("train_size")
         curves[f"{name}, {size} cabinets"] = curve
-        prov.cite(f"Fig. 4, {name}", art.id, f"policy: {agent}")
+        prov.cite_artifact(f"Fig. 4, {name}", art.id, f"policy: {agent}")
     if curves:
         learning_curves(curves, out / "learning_curves.png")
         lines += ["Evaluation success and return of the newest policy of each agent against env steps.", "",
@@ -241,19 +322,31 @@ def section_train_size(results: list[Result], out: Path, prov: Provenance) -> li
                         "--policy <id>`.", ""]
     sizes = sorted({r.train_size for r in pool})
     series, rows = {}, []
-    for v in VARIANTS:
-        by_size = {n: _one(pool, variant=v, train_size=n) for n in sizes if find(pool, variant=v, train_size=n)}
-        if not by_size:
-            continue
-        series[v] = [(n, _num(r.agg.get("success_rate")), _num(r.agg.get("success_ci95"))) for n, r in by_size.items()]
+    for name, want in _rows(pool):
+        by_size = {n: _one(pool, train_size=n, **want) for n in sizes if find(pool, train_size=n, **want)}
+        series[name] = [(n, *_bar(r)) for n, r in by_size.items()]
         for r in by_size.values():
-            prov.cite(f"Fig. 5, {v}, {r.train_size} cabinets", r.id, f"results: {r.label}")
-        rows.append([v, *(fmt(by_size[n].agg.get("success_rate"), by_size[n].agg.get("success_ci95"))
-                          if n in by_size else "—" for n in sizes)])
+            prov.cite(f"Fig. 5, {name}, {r.train_size} cabinets", r)
+        rows.append([name, *(f"{fmt_success(by_size[n])} ({fmt_n(by_size[n])})" if n in by_size else "—"
+                             for n in sizes)])
     train_size_curve(series, out / "train_size.png")
-    return lines + ["Success on the test cabinets against the number of training cabinets; error bars: 95% "
-                    "t-interval across training seeds where several were run, else across evaluation seeds.", "", "![training-set size](train_size.png)", ""] + \
+    return lines + ["Success on the test cabinets against the number of training cabinets, with its 95% interval "
+                    "(across training seeds where several, else Wilson across episodes) and n (skills x episodes).",
+                    "", "![training-set size](train_size.png)", ""] + \
         md_table(["variant", *(f"{n} cabinets" for n in sizes)], rows)
+
+
+def _rows(pool: list[Result]) -> list[tuple[str, dict]]:
+    """(row name, filter) per variant and recipe in the pool; the recipe is named where the pool has several."""
+    recipes = sorted({r.recipe for r in pool})
+    return [(v if len(recipes) == 1 else f"{v} ({recipe})", dict(variant=v, recipe=recipe))
+            for v in VARIANTS for recipe in recipes if find(pool, variant=v, recipe=recipe)]
+
+
+def _bar(r: Result) -> tuple[float, float]:
+    """(rate, half-width) of a cell's 95% interval, for error bars (the wider side of an asymmetric one)."""
+    rate, lo, hi = success_interval(r)
+    return rate, max(rate - lo, hi - rate)
 
 
 def section_table_ii(results: list[Result], prov: Provenance) -> list[str]:
@@ -261,16 +354,15 @@ def section_table_ii(results: list[Result], prov: Provenance) -> list[str]:
     pool = [r for r in results if r.main and r.train_size == 15 and r.split_id in (1, 2, 3)]
     rows = []
     for k in (1, 2, 3):
-        for v in VARIANTS:
-            train, test = _one(pool, variant=v, split="train", split_id=k), _one(pool, variant=v, split="test", split_id=k)
-            if train or test:
-                rows.append([str(k), v, *_split_cells(prov, f"Table II, split {k}, {v}", train, test),
-                             *_paper_cells(PAPER_TABLE_II.get((k, v)))])
+        for name, want in _rows(find(pool, split_id=k)):
+            train, test = _one(pool, split="train", split_id=k, **want), _one(pool, split="test", split_id=k, **want)
+            rows.append([str(k), name, *_split_cells(prov, f"Table II, split {k}, {name}", train, test),
+                         *_paper_cells(PAPER_TABLE_II.get((k, want["variant"])))])
     if not rows:
         return lines + ["No results on the random splits: train and evaluate with `--split-id 1` (2, 3), e.g. "
                         "`decoup eval --split test --split-id 1 --policy <id>`.", ""]
     return lines + ["The paper's Set k beside our split k (both random draws of 15 training / 10 test cabinets).",
-                    ""] + md_table(["split", "variant", *SPLIT_HEADER, *PAPER_HEADER], rows)
+                    ""] + md_table(["split", "variant", *SPLIT_HEADER, "n (train / test)", *PAPER_HEADER], rows)
 
 
 def _ablation_rows(results: list[Result], prov: Provenance, where: str, keys: list[tuple]) -> tuple[list, list]:
@@ -278,17 +370,18 @@ def _ablation_rows(results: list[Result], prov: Provenance, where: str, keys: li
     metrics = [m for m in CONTROLLER_METRICS if any(m[0] in r.agg for r in results)]
     rows = []
     for setting, rs in keys:
-        for r in sorted(rs, key=lambda r: r.split != "train"):
-            prov.cite(f"{where}, {setting}, {r.split}", r.id, f"results: {r.label}")
-            rows.append([setting, r.split, fmt(r.agg.get("success_rate"), r.agg.get("success_ci95")),
+        for split in sorted({r.split for r in rs}, key=lambda s: SPLITS.index(s) if s in SPLITS else len(SPLITS)):
+            r = _one(rs, split=split)
+            prov.cite(f"{where}, {setting}, {r.split}", r)
+            rows.append([setting, r.split, fmt_success(r), fmt_n(r),
                          fmt(r.agg.get("mean_length"), r.agg.get("mean_length_ci95"), 1),
                          *(fmt_m.format(r.agg[k]) if k in r.agg else "—" for k, _, fmt_m in metrics)])
-    return ["split", "success", "length", *(name for _, name, _ in metrics)], rows
+    return ["split", "success", "n", "length", *(name for _, name, _ in metrics)], rows
 
 
 def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## Controllers and the constrained robot", ""]
-    pool = [r for r in results if r.variant == "robot-s" and r.train_size == 15 and r.split_id == 0]
+    pool = [r for r in results if r.learned and r.variant == "robot-s" and r.train_size == 15 and r.split_id == 0]
     free = [r for r in pool if not r.locked]
     order = {c: i for i, c in enumerate(CONTROLLERS)}
     controllers = sorted({r.controller for r in free}, key=lambda c: (order.get(c, len(order)), str(c)))
@@ -331,7 +424,7 @@ def section_joint_velocities(results: list[Result], out: Path, prov: Provenance,
             t = _traces(r)
             if t is not None:
                 traces[f"{v} ({r.split})"] = t
-                prov.cite(f"Fig. 6, {v}", r.id, f"results: {r.label}")
+                prov.cite(f"Fig. 6, {v}", r)
                 break
     if not traces:
         return lines + ["No joint-velocity traces (traces.npz) in robot-s (qp) or sac-robot results: rerun `decoup "
@@ -369,8 +462,10 @@ def build(results: list[Result], policies: dict[str, Artifact], skipped: list[st
     prov = Provenance()
     header, rows = table_i(results, prov)
     lines = ["# Decoupling skill learning from robotic control: reproduction report", "",
-             f"{len(results)} result configurations from `{root}`; of each, the newest artifact wins.", ""]
+             f"{len(results)} measurements from `{root}`: of each (variant, controller, split, skill), the newest "
+             "results artifact; two evaluations of one skill count once.", ""]
     lines += section_table_i(header, rows)
+    lines += section_oracle(results, prov)
     lines += section_learning_curves(policies, out, prov)
     lines += section_train_size(results, out, prov)
     lines += section_table_ii(results, prov)

@@ -33,6 +33,7 @@ from decoup.il import policy as il_policy
 from decoup.il.models import OBSERVATION, observe, to_base_action
 from decoup.processes import claim
 from decoup.progress import progress
+from decoup.sim import catalog
 from decoup.sim.pointcloud import N_POINTS
 from decoup.sim.state import ROBOT_LAYOUT
 
@@ -220,7 +221,7 @@ class Trainer:
                              **{k: v for k, v in (self.rows[-1] if self.rows else {}).items() if k != "step"})
             w.extra.update(algo=cfg.il.algo, state_layout=ROBOT_LAYOUT.version, points=N_POINTS,
                            observation=OBSERVATION, reward_mode=cfg.sim.reward_mode,
-                           run_key=run_key(cfg, self.data["dataset"]))
+                           run_key=run_key(cfg, self.data["dataset"]), trained_on=self.data["trained_on"])
         return w.run_id
 
 
@@ -228,7 +229,11 @@ def run(cfg) -> int:
     console = Console(stderr=True)
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
-    data = load_demos(store, cfg.il.dataset)
+    from decoup.stages.collect import KIND as DATASET
+
+    trained_on = catalog.training_data(store.resolve(DATASET, cfg.il.dataset, verify=False), "train-il",
+                                       "il.dataset")
+    data = load_demos(store, cfg.il.dataset) | {"trained_on": trained_on}
     work = work_dir(cfg, data["dataset"])
     with claim(work, "train-il"):
         return _train(cfg, store, data, work, console)

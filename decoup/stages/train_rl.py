@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from rich.console import Console
 
-from decoup import config
+from decoup import config, seeds
 from decoup.artifacts import ArtifactStore
 from decoup.checkpoint import Checkpointer
 from decoup.processes import claim
@@ -145,7 +145,7 @@ class Trainer:
             else:  # SAC-robot: the same oracle, performed by the robot through the whole-body QP
                 label, record = "oracle demos via QP", functools.partial(demos.record_robot, cabinets=self.specs)
             task = bar.add_task(label, total=n, status="")
-            data = record(self.eval_env, episodes=n, seed=20_000 + cfg.seed, max_steps=cfg.sim.max_episode_steps,
+            data = record(self.eval_env, episodes=n, seed=seeds.demonstrations(cfg.seed), max_steps=cfg.sim.max_episode_steps,
                           on_episode=lambda: bar.advance(task))
         self.demos = sac.make_demo_buffer(data.numel())
         self.demos.extend(data)
@@ -192,7 +192,7 @@ class Trainer:
     def evaluate(self, rates: dict) -> None:
         with torch_threads(SIM_THREADS):
             eps = evaluate.run_episodes(self.eval_env, self.actor, self.cfg.rl.eval_episodes,
-                                        seed=10_000 + self.cfg.seed, max_steps=self.cfg.sim.max_episode_steps)
+                                        seed=seeds.monitoring(self.cfg.seed), max_steps=self.cfg.sim.max_episode_steps)
         ev = evaluate.summarize(eps)
         mean = lambda xs: float(np.mean(xs[-50:])) if xs else float("nan")  # noqa: E731
         c = self.counters
@@ -270,11 +270,14 @@ class Trainer:
                              wall_s=round(c["wall_s"], 1), cabinets=[s.id for s in self.specs],
                              eval_success=final.get("eval_success"), eval_return=final.get("eval_return"),
                              eval_length=final.get("eval_length"))
-            w.extra.update(state_layout=layout.version, agent=cfg.rl.agent, run_key=run_key(cfg))
+            w.extra.update(state_layout=layout.version, agent=cfg.rl.agent, run_key=run_key(cfg),
+                           trained_on=[s.id for s in self.specs])
         return w.run_id
 
 
 def run(cfg) -> int:
+    catalog.require_train(cfg.cabinets, [s.id for s in catalog.select(cfg.cabinets)], "train-rl",
+                          "train on --split train (val is for choosing settings, test for reporting)")
     console = Console(stderr=True)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)

@@ -5,7 +5,7 @@ anchor and predicts the handle pose, which replaces the dynamic one's. Validatio
 stopping, L2 on normalized targets.
 
 The MCAP shards are decoded once into a cached tensor file keyed by the dataset's file hashes
-(<outputs_dir>/cache/). Metrics on held-out frames (the validation episodes, or `vision.test_dataset`, e.g. one
+(<outputs_dir>/cache/). Metrics on held-out frames (the validation episodes, or `vision.heldout_dataset`, e.g. one
 collected on the test cabinets): handle position error (cm), opening error (cm), handle orientation error (deg),
 per member and for the ensemble mean, and the ensemble's spread; also the dynamic ensemble alone and the handle
 points' centroid alone, for comparison. Artifact `vision`: <ensemble>.pt, metrics.json, loss_curves.png, the
@@ -24,6 +24,7 @@ from rich.console import Console
 from decoup import config
 from decoup.artifacts import ArtifactStore, torch_save_atomic
 from decoup.progress import progress
+from decoup.sim import catalog
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
 from decoup.vision.estimator import SIZES, field_slices, predict_fields
 from decoup.vision.pointnet import HANDLE, Ensemble, anchor, nearest, strided
@@ -183,6 +184,10 @@ def run(cfg) -> int:
 
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
+    from decoup.stages.collect import KIND as DATASET
+
+    trained_on = catalog.training_data(store.resolve(DATASET, cfg.vision.dataset, verify=False), "train-vision",
+                                       "vision.dataset")
     data = load_frames(store, cfg.vision.dataset)
     x, episodes = data["pts"], data["episode"]
     eps = torch.unique(episodes)
@@ -191,9 +196,9 @@ def run(cfg) -> int:
     val_eps = eps[torch.randperm(len(eps), generator=gen)[:n_val]]
     is_val = torch.isin(episodes, val_eps)
     tr_idx, va_idx = (~is_val).nonzero()[:, 0], is_val.nonzero()[:, 0]
-    if cfg.vision.test_dataset:
-        held = load_frames(store, cfg.vision.test_dataset)
-        hx, hy, held_name = held["pts"], held["dynamic"], f"test dataset {held['dataset']}"
+    if cfg.vision.heldout_dataset:
+        held = load_frames(store, cfg.vision.heldout_dataset)
+        hx, hy, held_name = held["pts"], held["dynamic"], f"held-out dataset {held['dataset']}"
     else:
         hx, hy, held_name = x[va_idx].clone(), data["dynamic"][va_idx], "validation episodes"
     anchors = anchor(x)
@@ -224,7 +229,8 @@ def run(cfg) -> int:
         loss_curves(curves, w.dir / "loss_curves.png")
         w.metrics.update({k: v for k, v in metrics.items() if k != "members"})
         w.extra.update(state_layout=LAYOUT.version, static_fields=list(STATIC), dynamic_fields=list(DYNAMIC),
-                       ensembles={name: list(ens.fields) for name, ens in ensembles.items()}, open_axis=axis)
+                       ensembles={name: list(ens.fields) for name, ens in ensembles.items()}, open_axis=axis,
+                       trained_on=trained_on)
     e = metrics.get("ensemble", {})
     Console().print(f"vision: {store.root / KIND / w.run_id}  (held-out: {held_name}, handle position error "
                     f"median {e.get('handle_pos_err_cm_median', float('nan')):.2f} cm, opening "
