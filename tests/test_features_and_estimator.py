@@ -51,6 +51,13 @@ def test_estimator_replaces_only_the_object_part_and_runs_static_once_per_episod
         assert torch.equal(out[:, sl[f]], est.last[f]) and not torch.equal(out[:, sl[f]], state[:, sl[f]])
     for f in ("vq_pos", "vq_vel", "finger_pos", "finger_vel"):
         assert torch.equal(out[:, sl[f]], state[:, sl[f]])  # proprioception stays true
+    # One error record per observed step, against the true state of the step's first call (not the look-ahead's).
+    (handle, opening, travel), = est.errors
+    assert handle == pytest.approx(float((est.last["handle_pose"][0, :3] - state[0, sl["handle_pose"]][:3]).norm()) * 100)
+    assert opening == pytest.approx(float((est.last["opening"] - state[:, sl["opening"]]).abs().sum()) * 100)
+    assert travel == pytest.approx(float((est.last["travel"] - state[:, sl["travel"]]).sum()) * 100)
+    est.substitute(torch.randn(1, LAYOUT.dim))
+    assert len(est.errors) == 1
     est.reset()
     est.observe(cloud)
     assert Counting.calls == 2

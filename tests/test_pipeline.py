@@ -8,6 +8,7 @@ import time
 import pytest
 
 from decoup.artifacts import ArtifactStore
+from decoup.sim import catalog
 from tests.conftest import DECOUP, REPO, run_cli
 
 pytestmark = pytest.mark.sim
@@ -40,7 +41,21 @@ def test_pipeline_resumes_after_a_kill_and_skips_what_is_up_to_date(tmp_path):
     robot_v = store.list("results")[1]
     assert robot_v.manifest["parents"] == {"policy": policy, "vision": store.resolve("vision").id}
     assert "| robot-v |" in store.resolve("report").file("report.md").read_text()
+    _assert_nothing_trained_on_held_out_cabinets(store)
 
     third = run_cli(*ARGS, f"outputs_dir={tmp_path}")
     assert third.returncode == 0 and "pipeline: 0 steps run, 6 up to date" in third.stdout
     assert len(ArtifactStore(tmp_path).list("results")) == 2
+
+
+def _assert_nothing_trained_on_held_out_cabinets(store):
+    """Every model the pipeline trained records the cabinets it learned from: train ones only. Its held-out vision
+    data comes from the val cabinets, never from test."""
+    split = catalog.load_catalog("default").splits[0]
+    trained = {a.id: a.manifest["trained_on"] for kind in ("policy", "vision", "il-policy") for a in store.list(kind)}
+    assert len(trained) >= 2  # the skill and the vision ensembles
+    for art_id, ids in trained.items():
+        assert ids and set(ids) <= set(split["train"]), (art_id, ids)
+        assert not set(ids) & (set(split["test"]) | set(split["val"])), (art_id, ids)
+    recorded = {a.manifest["split"]: set(a.manifest["cabinets"]) for a in store.list("dataset")}
+    assert set(recorded) == {"train", "val"} and recorded["val"] <= set(split["val"])

@@ -101,6 +101,12 @@ def check(cfg, store) -> tuple[str, str]:
     """Fail fast, before any simulation: (variant, skill reference)."""
     if cfg.eval.agent == "ee" and cfg.robot.locked_joints:
         raise UserError("robot.locked_joints needs eval.agent=robot", "drop robot.locked_joints or use --agent robot")
+    upstream = {"vision": cfg.eval.vision} if cfg.eval.state == "vision" else {}
+    if cfg.eval.il_policy:
+        upstream["il-policy"] = cfg.eval.il_policy
+    elif cfg.eval.policy != "oracle":
+        upstream["policy"] = cfg.eval.policy
+    check_unseen(cfg, store, upstream)
     pol, ref, agent = _load_policy(cfg, store)
     if cfg.eval.state == "vision":
         from decoup.stages import train_vision
@@ -112,10 +118,6 @@ def check(cfg, store) -> tuple[str, str]:
             raise UserError("the oracle reads the simulator, not the state: state=vision needs a policy",
                             "pass --policy latest (a train-rl artifact)")
         train_vision.load(store, cfg.eval.vision)
-    upstream = {"vision": cfg.eval.vision} if cfg.eval.state == "vision" else {}
-    if ref != "oracle":
-        upstream["il-policy" if cfg.eval.il_policy else "policy"] = ref
-    check_unseen(cfg, store, upstream)
     return variant_name(cfg, agent, getattr(pol, "algo", None)), ref
 
 
@@ -199,7 +201,11 @@ class Evaluator:
             res, trace = self._direct_episode(seed, options, rec)
         if self.estimator is not None:
             res["vision_infer_ms"] = float(np.median(self.estimator.infer_s) * 1e3)
+            err = np.asarray(self.estimator.errors, dtype=float).reshape(-1, 3)
+            for k, name in enumerate(("vision_handle_err_cm", "vision_opening_err_cm", "vision_travel_err_cm")):
+                res[name] = float(np.median(err[:, k])) if len(err) else float("nan")  # median over the steps
             self.estimator.infer_s.clear()
+            self.estimator.errors.clear()
         u = (self.float_env or self.env).unwrapped
         record = dict(episode=i, seed=s, reset_seed=seed, cabinet=self.specs[ci].id, drawer=u.target_index[0], **res)
         if rec is not None:
@@ -364,6 +370,9 @@ def _print(variant, cfg, s, path) -> None:
                            ("ee_pos_err_cm", "EE err (cm)", "{:.2f}"), ("ee_rot_err_deg", "EE err (deg)", "{:.2f}"),
                            ("max_qdot", "max |q̇| arm", "{:.2f}"), ("share_at_vel_limit", "at limit", "{:.3f}"),
                            ("base_motion_share", "base share", "{:.2f}"), ("qp_solve_ms_p99", "QP p99 (ms)", "{:.2f}"),
+                           ("vision_handle_err_cm", "handle est. err (cm)", "{:.2f}"),
+                           ("vision_opening_err_cm", "opening est. err (cm)", "{:.2f}"),
+                           ("vision_travel_err_cm", "travel est. − true (cm)", "{:+.1f}"),
                            ("vision_infer_ms", "vision (ms)", "{:.2f}")):
         if key in s:
             cols.append((name, fmt.format(s[key])))

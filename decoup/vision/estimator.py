@@ -97,6 +97,11 @@ class StateEstimator:
         self.static_saw_handle = False
         self.handle_ref: tuple[torch.Tensor, torch.Tensor] | None = None  # last look, whether any
         self.infer_s: list[float] = []
+        # Per step, the estimate against the true state the skill would have seen: handle position (cm), opening
+        # (cm, absolute) and travel (cm, estimate - truth). Taken at the first substitute after each observe: the
+        # step's own call (the QP's look-ahead starts from the same state and reuses the estimate).
+        self.errors: list[tuple[float, float, float]] = []
+        self._fresh = False
 
     def reset(self) -> None:
         """A new episode: the next cloud estimates the static state again."""
@@ -140,6 +145,7 @@ class StateEstimator:
         if not first:  # the per-step cost (the dynamic ensembles and the geometry, not the static ensemble)
             self.infer_s.append(time.perf_counter() - t0)
         self.last = est
+        self._fresh = True
         return est
 
     def substitute(self, state: torch.Tensor) -> torch.Tensor:
@@ -147,4 +153,10 @@ class StateEstimator:
         out = state.clone()
         for f, v in (self.last or {}).items():
             out[:, self.slices[f]] = v.to(out.dtype)
+        if self._fresh and self.last is not None:
+            self._fresh = False
+            err = (out - state)[0]
+            hp, op, tr = (self.slices[f] for f in ("handle_pose", "opening", "travel"))
+            self.errors.append((float(err[hp][:3].norm()) * 100, float(err[op].abs().sum()) * 100,
+                                float(err[tr].sum()) * 100))
         return out
