@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -331,7 +332,21 @@ def load(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     return cfg
 
 
+def _numbers(node, prefix: str = ""):
+    """(dotted key, value) of every number in a nested config dict or list."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for k, v in items:
+        key = f"{prefix}.{k}" if prefix and isinstance(k, str) else f"{prefix}[{k}]" if prefix else str(k)
+        if isinstance(v, float | int) and not isinstance(v, bool):
+            yield key, v
+        else:
+            yield from _numbers(v, key)
+
+
 def validate(cfg: DictConfig) -> None:
+    for key, value in _numbers(to_dict(cfg)):  # comparisons below are all false for NaN: refuse it first
+        if not math.isfinite(value):
+            raise UserError(f"bad value for '{key}': {value}", "use a finite number")
     for key, allowed in CHOICES.items():
         value = OmegaConf.select(cfg, key)
         if value not in allowed:

@@ -71,6 +71,47 @@ def test_resume_keeps_complete_shards_and_redoes_the_partial_one(tmp_path):
     assert not list(art.path.glob("*.tmp"))
 
 
+def test_a_publish_that_fails_at_any_write_keeps_every_shard_for_resume(tmp_path, monkeypatch):
+    """Disk full at each write of the publish (the shards into the artifact, info.json, the manifest): the command
+    ends with one line, no artifact appears, and the same command with resume=true publishes the shards intact."""
+    import errno
+    import os
+    from pathlib import Path
+
+    import decoup.artifacts as artifacts
+    from decoup.stages import collect
+
+    args = ["collect", "preset=smoke", f"outputs_dir={tmp_path}"]
+    work = tmp_path / "collect" / ".work" / run_key(config.load(args[1:]))
+    full = OSError(errno.ENOSPC, "No space left on device")
+
+    def fail(*_, **__):
+        raise full
+
+    real_write_text = Path.write_text
+    faults = [(collect, "_link_or_copy", fail),
+              (Path, "write_text", lambda self, *a, **k: fail() if self.name == "info.json" else real_write_text(
+                  self, *a, **k)),
+              (artifacts, "write_json_atomic", fail)]
+    shards = None
+    for n, (owner, name, fault) in enumerate(faults):
+        with monkeypatch.context() as m:
+            m.setattr(owner, name, fault)
+            proc = run_main(*args, *(["resume=true"] if n else []))
+        last = proc.stderr.strip().splitlines()[-1]  # after the progress lines: one line, no traceback
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+        assert last.startswith("decoup: error: No space left on device") and "resume=true" in last
+        assert not ArtifactStore(tmp_path).list("dataset")
+        now = {p.name: p.read_bytes() for p in sorted(work.glob("shard-*.mcap"))}
+        assert len(now) == 2 and (shards is None or now == shards)  # nothing lost, nothing redone
+        shards = now
+    proc = run_main(*args, "resume=true")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    art = ArtifactStore(tmp_path).resolve("dataset")  # verifies every file's hash
+    assert {name: art.file(name).read_bytes() for name in shards} == shards and not work.exists()
+    assert os.path.isfile(art.file("info.json"))
+
+
 def test_collect_errors(tmp_path):
     assert_user_error(run_main("collect", "preset=smoke", "--split", "all", f"outputs_dir={tmp_path}"), "split")
     assert_user_error(run_main("collect", "preset=smoke", "--skill", "latest", f"outputs_dir={tmp_path}"),

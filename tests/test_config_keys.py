@@ -1,8 +1,11 @@
 """Run and step keys: an option added later at its neutral value keeps earlier artifacts current."""
 
+import pytest
+
 from decoup import config
 from decoup.stages import pipeline
 from decoup.stages.train_rl import run_key
+from tests.conftest import assert_user_error, run_main
 
 
 def _train_step():
@@ -75,3 +78,10 @@ def test_the_old_floating_drive_and_tracked_pose_and_the_default_reference_drive
     # The robot tracked the pose the floating hand reached before robot.track; it tracks the commanded one since.
     assert "track" not in config.key_dict(config.load(["robot.track=reached"]))["robot"]
     assert config.key_dict(config.load([]))["robot"]["track"] == "commanded"
+
+
+@pytest.mark.parametrize("override", ["rl.gamma=nan", "rl.tau=inf", "rl.lr=inf", "rl.utd=nan", "eval.open_margin=nan",
+                                      "rl.floating_drive=[1e4,inf]", "seed=-1"])
+def test_nan_inf_and_negative_seeds_are_refused_with_one_line(override):
+    key = override.split("=")[0].replace("[1e4,inf]", "")
+    assert_user_error(run_main("config", "show", override), f"bad value for '{key}")

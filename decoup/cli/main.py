@@ -7,6 +7,7 @@ in its --help, each flag a shorthand for one config key (`--split test` is `cabi
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from collections.abc import Callable
 
@@ -262,6 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)  # the machine's fault, not the code's: one line
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     # Overrides may sit between flags (`decoup oracle preset=smoke --split test seed=3`): argparse hands the later
@@ -283,6 +287,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("decoup: interrupted\n")
         code = 130
+    except OSError as exc:
+        if exc.errno not in DISK_ERRORS:
+            raise
+        where = f" writing {exc.filename}" if exc.filename else ""
+        sys.stderr.write(f"decoup: error: {exc.strerror}{where}; free space or point outputs_dir= elsewhere, then rerun "
+                         "with resume=true (finished shards and checkpoints are kept)\n")
+        code = 2
     sys.exit(code)
 
 

@@ -16,6 +16,7 @@ the robot was sent, the reward and terminated/truncated that followed, and the r
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -213,6 +214,13 @@ def _collect(cfg, store, work, console) -> int:
     return _publish(cfg, store, paths, plan, time.time() - t0, work)
 
 
+def _link_or_copy(src: Path, dst: Path) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:  # another filesystem, or one without hard links
+        shutil.copy2(src, dst)
+
+
 def _publish(cfg, store, paths, plan, wall, work) -> int:
     from decoup.viz.mcap_io import shard_metadata
 
@@ -227,8 +235,8 @@ def _publish(cfg, store, paths, plan, wall, work) -> int:
     if cfg.collect.skill != "oracle":
         parents["policy"] = store.resolve("policy", cfg.collect.skill, verify=False).id
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
-        for path in paths:
-            shutil.move(str(path), w.dir / path.name)
+        for path in paths:  # linked, not moved: a publish that fails (disk full, a kill) leaves the shards in place
+            _link_or_copy(path, w.dir / path.name)
         (w.dir / "info.json").write_text(json.dumps(dict(
             shards=shards, frames=frames, episodes=cfg.collect.episodes, split=cfg.cabinets.split,
             state_fields=list(STATE_FIELDS), static=list(STATIC), dynamic=list(DYNAMIC), points=1200,
