@@ -187,6 +187,10 @@ class ArtifactStore:
                 raise UserError(f"no {kind} artifact under {self.root / kind}",
                                 f"run '{maker}' first (or set outputs_dir=PATH to where one is)")
             path = items[-1].path
+            damaged = self._damaged_after(kind, path.name)
+            if damaged:  # 'latest' would silently be an older artifact than the user's newest run
+                raise UserError(f"the newest {kind} artifact {damaged} has a missing or unreadable manifest.json",
+                                f"delete it, or name the artifact you want by id (older: {path.name})")
         else:
             path = Path(ref)
             if not (path / MANIFEST).is_file():
@@ -216,9 +220,29 @@ class ArtifactStore:
             self.verify(art, maker)
         return art
 
+    def _damaged_after(self, kind: str, run_id: str) -> Path | None:
+        """A folder of this stage named after run_id (ids begin with their time) whose manifest cannot be read."""
+        for d in sorted((self.root / kind).iterdir(), reverse=True):
+            if d.name <= run_id:
+                break
+            if d.is_dir() and not d.name.startswith(TMP_PREFIX):
+                try:
+                    json.loads((d / MANIFEST).read_text())
+                except (OSError, json.JSONDecodeError):
+                    return d
+        return None
+
     @staticmethod
     def verify(art: Artifact, maker: str = "the stage") -> None:
-        for name, meta in art.manifest.get("files", {}).items():
+        files = art.manifest.get("files")
+        if not isinstance(files, dict) or not files:
+            raise UserError(f"corrupted artifact {art.path}: its manifest lists no files", f"rerun '{maker}'")
+        unlisted = sorted(str(p.relative_to(art.path)) for p in art.path.rglob("*")
+                          if p.is_file() and p.name != MANIFEST and str(p.relative_to(art.path)) not in files)
+        if unlisted:
+            raise UserError(f"corrupted artifact {art.path}: file '{unlisted[0]}' is not in its manifest",
+                            f"delete the artifact and rerun '{maker}'")
+        for name, meta in files.items():
             p = art.path / name
             if not p.is_file():
                 raise UserError(f"corrupted artifact {art.path}: file '{name}' is missing", f"rerun '{maker}'")

@@ -131,3 +131,26 @@ def test_not_found_names_the_producing_command(tmp_path):
 def test_manifest_is_json_with_sorted_files(tmp_path):
     art = _write(ArtifactStore(tmp_path))
     assert json.loads((art.path / "manifest.json").read_text())["id"] == art.id
+
+
+def test_a_manifest_must_list_every_file(tmp_path):
+    store = ArtifactStore(tmp_path)
+    art = _write(store)
+    (art.path / "extra.bin").write_bytes(b"smuggled")
+    with pytest.raises(UserError, match="'extra.bin' is not in its manifest"):
+        store.resolve("policy", art.id)
+    os.remove(art.path / "extra.bin")
+    manifest = json.loads((art.path / "manifest.json").read_text()) | {"files": {}}
+    (art.path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(UserError, match="lists no files"):  # an empty list would switch hash checks off
+        store.resolve("policy", art.id)
+
+
+def test_latest_refuses_when_the_newest_manifest_is_damaged(tmp_path):
+    store = ArtifactStore(tmp_path)
+    old = _write(store, run_id="20260101-000000-aaaaaa")
+    new = _write(store, run_id="20260101-000001-bbbbbb")
+    (new.path / "manifest.json").write_text("{half a manif")
+    with pytest.raises(UserError, match=f"newest policy artifact .*{new.id}.*unreadable.*{old.id}"):
+        store.resolve("policy")
+    assert store.resolve("policy", old.id).id == old.id  # named by id, the older one still resolves
