@@ -468,6 +468,20 @@ def digest(obj, length: int = 12) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:length]
 
 
+def check_outputs_dir(cfg: DictConfig) -> None:
+    """outputs_dir is a writable folder, or one that can be made: else one line, before a stage starts."""
+    path = outputs_dir(cfg)
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UserError(f"outputs_dir {path} cannot be a folder: {probe} is a file",
+                        "set outputs_dir= to a folder (it is made if missing)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise UserError(f"outputs_dir {path} is not writable ({probe} is read-only for this user)",
+                        "set outputs_dir= to a folder you can write")
+
+
 def outputs_dir(cfg: DictConfig) -> Path:
     path = Path(cfg.outputs_dir)
     return path if path.is_absolute() else Path.cwd() / path

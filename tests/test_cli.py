@@ -1,9 +1,11 @@
 """The command line: help, config show, and every user-error path (exit 2, one line, no traceback)."""
 
+import os
+
 import pytest
 import yaml
 
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import assert_user_error, run_cli, run_main
 
 
 def test_help_lists_commands():
@@ -88,3 +90,22 @@ def test_progress_logs_a_status_line_on_advance_when_not_a_terminal(capsys):
         task = bar.add_task("oracle demos", total=3, status="")
         bar.advance(task)  # the first call after the start logs (the 30 s clock starts at zero)
     assert "[oracle demos] 1/3 episodes" in capsys.readouterr().err
+
+
+def test_an_unusable_outputs_dir_is_one_line_before_any_work(tmp_path):
+    afile = tmp_path / "a-file"
+    afile.write_text("")
+    for stage in ("oracle", "eval", "train-rl", "collect"):
+        assert_user_error(run_main(stage, "preset=smoke", f"outputs_dir={afile / 'out'}"), "is a file", "outputs_dir=")
+
+
+def test_a_read_only_outputs_dir_is_one_line_before_any_work(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        if os.access(ro, os.W_OK):  # root writes anywhere: nothing to refuse
+            pytest.skip("running as root: a read-only folder is writable")
+        assert_user_error(run_main("eval", "preset=smoke", f"outputs_dir={ro}"), "not writable")
+    finally:
+        ro.chmod(0o700)

@@ -83,7 +83,11 @@ def stage(name: str) -> Callable:
     def run(args):
         import importlib
 
-        return importlib.import_module(f"decoup.stages.{name}").run(_load(args))
+        from decoup import config
+
+        cfg = _load(args)
+        config.check_outputs_dir(cfg)  # before any work: a bad folder would surface only when publishing
+        return importlib.import_module(f"decoup.stages.{name}").run(cfg)
 
     return run
 
@@ -186,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
                  COMMON_FLAGS + CABINET_FLAGS, cmd_config_show)
 
     cab = sub.add_parser("cabinets", help="list or preview the cabinet catalog",
-                         description="The cabinet catalog: 25 procedural cabinets (15 train / 10 test) by default.")
+                         description="The cabinet catalog: 37 procedural cabinets by default (15 train, 12 val for tuning, 10 test for reporting).")
     cab_sub = cab.add_subparsers(dest="subcommand", metavar="<subcommand>", parser_class=OneLineParser, required=True)
     _add_command(cab_sub, "list", "list cabinets of the selected split with their drawers and handles",
                  "List the cabinets of the selected split: id, size, drawers, handle families.",
