@@ -5,10 +5,13 @@
 
 A checkpoint is written to a temporary folder, renamed into place, and only then named by LATEST (replaced
 atomically), so a kill at any moment leaves the previous checkpoint in charge. Older checkpoints are deleted.
+`files.json` holds the size and sha256 of every file of a checkpoint; resuming checks them, so a truncated or
+altered file (a replay buffer cut short by a full disk) is refused instead of resuming with made-up data.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from collections.abc import Callable
@@ -16,7 +19,10 @@ from pathlib import Path
 
 import torch
 
+from decoup.artifacts import sha256_file
 from decoup.errors import UserError
+
+FILES = "files.json"
 
 
 class Checkpointer:
@@ -39,6 +45,9 @@ class Checkpointer:
         for sub, write in (folders or {}).items():
             write(tmp / sub)
         torch.save(state, tmp / "state.pt")
+        files = {str(p.relative_to(tmp)): [p.stat().st_size, sha256_file(p)] for p in sorted(tmp.rglob("*"))
+                 if p.is_file()}
+        (tmp / FILES).write_text(json.dumps(files))
         final = self.root / name
         shutil.rmtree(final, ignore_errors=True)
         os.rename(tmp, final)
@@ -54,11 +63,23 @@ class Checkpointer:
         path = self.latest()
         if path is None:
             raise UserError(f"no checkpoint under {self.root}", "start without resume=true")
+        self.verify(path)
         try:
             return torch.load(path / "state.pt", weights_only=False), path
         except Exception as exc:  # noqa: BLE001 - a broken file is the user's to remove
             raise UserError(f"corrupted checkpoint {path / 'state.pt'} ({type(exc).__name__})",
                             f"delete {self.root} and start without resume=true") from None
+
+    def verify(self, path: Path) -> None:
+        fix = f"delete {self.root} and start again without resume=true"
+        try:
+            files = json.loads((path / FILES).read_text())
+        except (OSError, ValueError):
+            raise UserError(f"damaged checkpoint {path}: {FILES} is missing or unreadable", fix) from None
+        for name, (size, digest) in files.items():
+            p = path / name
+            if not p.is_file() or p.stat().st_size != size or sha256_file(p) != digest:
+                raise UserError(f"damaged checkpoint {path}: '{name}' is missing, truncated or altered", fix)
 
     def clear(self) -> None:
         shutil.rmtree(self.root, ignore_errors=True)

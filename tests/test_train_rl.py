@@ -92,6 +92,14 @@ def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):
     killed_at = int((ckpt / "LATEST").read_text().split("-")[1])
     assert killed_at < 600
     assert ArtifactStore(tmp_path).list("policy") == []  # a killed run publishes nothing
+    last = ckpt / (ckpt / "LATEST").read_text().strip()
+    files = [p for p in last.rglob("*") if p.is_file()]
+    assert sum(p.stat().st_size for p in files) < 20e6  # the buffer's filled part, not its 1e6 capacity
+    buffer = max((p for p in files if "buffer" in p.parts), key=lambda p: p.stat().st_size)
+    data = buffer.read_bytes()
+    buffer.write_bytes(data[: len(data) // 2])  # a disk that filled up mid-write
+    assert_user_error(run_cli("train-rl", *args, "resume=true"), "damaged checkpoint", "truncated")
+    buffer.write_bytes(data)
     resumed = run_cli("train-rl", *args, "resume=true")
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "resumed from ckpt-" in resumed.stderr

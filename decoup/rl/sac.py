@@ -120,6 +120,31 @@ def make_replay_buffer(cfg, scratch_dir=None) -> TensorDictReplayBuffer:
     return TensorDictReplayBuffer(storage=storage)  # sampled with explicit sizes (demos.mixed_batch)
 
 
+def save_buffer(buffer: TensorDictReplayBuffer, path) -> None:
+    """A checkpoint's copy of a replay buffer: its filled part only (a lazy storage dumps its whole capacity, 0.6 GB
+    for 25k transitions in a 1e6 buffer), or all of it once its write cursor has wrapped."""
+    from pathlib import Path
+
+    n = len(buffer)
+    if n >= buffer.storage.max_size:
+        buffer.dumps(path)
+    else:
+        buffer.storage[:n].memmap(Path(path) / "filled")
+
+
+def load_buffer(buffer: TensorDictReplayBuffer, path) -> None:
+    """Refill an empty buffer from save_buffer's copy: the same transitions in the same slots."""
+    from pathlib import Path
+
+    from tensordict import TensorDict
+
+    filled = Path(path) / "filled"
+    if filled.is_dir():
+        buffer.extend(TensorDict.load_memmap(filled).clone())
+    else:
+        buffer.loads(path)
+
+
 def make_demo_buffer(transitions: int) -> TensorDictReplayBuffer:
     return TensorDictReplayBuffer(storage=LazyTensorStorage(max(1, transitions)))
 

@@ -113,9 +113,10 @@ class Trainer:
 
     # ---- state ----------------------------------------------------------------------------------
     def save(self) -> None:
-        folders = {"buffer": self.buffer.dumps} if self.cfg.rl.checkpoint_buffer and len(self.buffer) else {}
+        save = lambda buffer: functools.partial(sac.save_buffer, buffer)  # noqa: E731
+        folders = {"buffer": save(self.buffer)} if self.cfg.rl.checkpoint_buffer and len(self.buffer) else {}
         if self.demos is not None:
-            folders["demos"] = self.demos.dumps
+            folders["demos"] = save(self.demos)
         self.ckpt.save(self.counters["env_steps"], dict(
             loss=self.loss.state_dict(), optim={k: o.state_dict() for k, o in self.optims.items()},
             counters=dict(self.counters), rows=list(self.rows), rng=_rng_state(), key=run_key(self.cfg)), folders)
@@ -128,10 +129,10 @@ class Trainer:
         self.counters, self.rows = state["counters"], state["rows"]
         _set_rng_state(state["rng"])
         if (path / "buffer").exists():
-            self.buffer.loads(path / "buffer")
+            sac.load_buffer(self.buffer, path / "buffer")
         if (path / "demos").exists():
             self.demos = sac.make_demo_buffer(self.counters.get("demo_steps", 1))
-            self.demos.loads(path / "demos")
+            sac.load_buffer(self.demos, path / "demos")
         return path
 
     def record_demos(self) -> None:
@@ -289,6 +290,9 @@ def run(cfg) -> int:
 
 
 def _train(cfg, store, work, console) -> int:
+    ckpt = Checkpointer(work / "checkpoints")
+    if cfg.resume and ckpt.latest() is not None:
+        ckpt.verify(ckpt.latest())  # a damaged checkpoint is one line, before any world is built
     trainer = Trainer(cfg, catalog.select(cfg.cabinets), work)
     if cfg.resume and trainer.ckpt.latest() is not None:
         path = trainer.restore()
