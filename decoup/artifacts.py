@@ -109,6 +109,16 @@ class Artifact:
     def file(self, name: str) -> Path:
         return self.path / name
 
+    def torch_load(self, name: str):
+        """A torch file of the artifact; one that cannot be unpickled is a corrupted artifact, not a traceback."""
+        import torch
+
+        try:
+            return torch.load(self.file(name), weights_only=False)
+        except Exception as exc:  # noqa: BLE001 - truncated zip, bad pickle, wrong format: all the same to the user
+            raise UserError(f"corrupted artifact {self.path}: '{name}' cannot be read ({type(exc).__name__})",
+                            f"delete the artifact and rerun '{PRODUCERS.get(self.kind, 'its stage')}'") from None
+
 
 @dataclass
 class ArtifactWriter:

@@ -293,6 +293,20 @@ def _one_line(exc: BaseException) -> str:
     return msg
 
 
+def _unparsable(overrides) -> str | None:
+    """The first override hydra's grammar cannot read (a lexer error names no key), or None."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import OverrideParseException
+
+    parser = OverridesParser.create()
+    for o in overrides:
+        try:
+            parser.parse_overrides([o])
+        except OverrideParseException:
+            return o
+    return None
+
+
 def _unknown_keys(node, schema, prefix: str = "") -> list[str]:
     """Keys present in the composed config but absent from the schema (e.g. added with hydra's '+key=')."""
     out = []
@@ -320,6 +334,11 @@ def load(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             cfg = compose(config_name="config", overrides=list(overrides))
     except (HydraException, OmegaConfBaseException, ValueError) as exc:
+        bad = _unparsable(overrides)
+        if bad is not None:
+            raise UserError(f"cannot parse the override {bad!r}",
+                            "write key=value: numbers as rl.lr=3e-4, lists as eval.seeds=[0,1,2], text with spaces "
+                            "or brackets in quotes as key='a b'") from None
         raise UserError(f"bad configuration override: {_one_line(exc)}",
                         "see 'decoup config show' for the keys and their values") from None
     finally:

@@ -154,3 +154,13 @@ def test_latest_refuses_when_the_newest_manifest_is_damaged(tmp_path):
     with pytest.raises(UserError, match=f"newest policy artifact .*{new.id}.*unreadable.*{old.id}"):
         store.resolve("policy")
     assert store.resolve("policy", old.id).id == old.id  # named by id, the older one still resolves
+
+
+def test_an_unreadable_torch_file_is_a_corrupted_artifact(tmp_path):
+    """A truncated policy.pt whose hash was recorded truncated (a disk that filled while publishing): one line."""
+    store = ArtifactStore(tmp_path)
+    with store.write("policy", schema_version=1, config={"seed": 0}) as w:
+        (w.dir / "policy.pt").write_bytes(b"PK\x03\x04 half a zip")
+    art = store.resolve("policy", w.run_id)
+    with pytest.raises(UserError, match="'policy.pt' cannot be read.*decoup train-rl"):
+        art.torch_load("policy.pt")

@@ -62,8 +62,10 @@ def test_resume_keeps_complete_shards_and_redoes_the_partial_one(tmp_path):
         maker.close()
     (work / "shard-0001.mcap.tmp").write_bytes(b"\x89MCAP0\r\n half a shard")
     first = (work / "shard-0000.mcap").read_bytes()
+    (work / "shard-0001.mcap").write_bytes(first[: len(first) // 2])  # a complete name on a truncated file
     proc = run_cli("collect", *args, "resume=true")
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "shard shard-0001.mcap is damaged" in proc.stderr
     assert "resuming: 1 of 2 shards complete" in proc.stderr
     art = ArtifactStore(tmp_path).resolve("dataset")
     assert art.file("shard-0000.mcap").read_bytes() == first  # kept, not redone

@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 from decoup.viz import view
 from decoup.viz.mcap_io import decode_points
 from decoup.viz.recording import EpisodeRecording, Frame, mcap_summary, rrd_entities
-from tests.conftest import assert_user_error, run_cli
+from tests.conftest import assert_user_error, run_cli, run_main
 
 JOINTS = ["base_x", "base_y", "base_yaw", "torso_lift", *[f"arm_joint{i}" for i in range(1, 8)]]
 STEPS, N = 5, 64
@@ -121,6 +121,8 @@ def test_view_missing_and_unsupported_paths(tmp_path):
     empty = tmp_path / "empty"
     empty.mkdir()
     assert_user_error(run_cli("view", str(empty)), "no .rrd or .mcap recordings")
+    (tmp_path / "cut.mcap").write_bytes(b"\x89MCAP0\r\n then nothing")
+    assert_user_error(run_main("view", str(tmp_path / "cut.mcap")), "not a readable MCAP file")
 
 
 @pytest.fixture

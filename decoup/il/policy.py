@@ -53,7 +53,7 @@ class ILPolicy:
 def load(store: ArtifactStore, ref: str = "latest", device: str = "cpu") -> ILPolicy:
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
                         expect={"state_layout": ROBOT_LAYOUT.version, "points": N_POINTS, "observation": OBSERVATION})
-    return ILPolicy(art.id, torch.load(art.file(FILE), weights_only=False), device)
+    return ILPolicy(art.id, art.torch_load(FILE), device)
 
 
 class ILDriver:

@@ -37,4 +37,4 @@ def load(store: ArtifactStore, ref: str = "latest", layout: str | None = None, d
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
                         expect={"state_layout": layout} if layout else None)
     rl = art.manifest.get("config", {}).get("rl", {})  # skills trained before rl.floating_drive had the soft one
-    return Policy(torch.load(art.file("policy.pt"), weights_only=False), rl.get("floating_drive", SOFT_DRIVE), device)
+    return Policy(art.torch_load("policy.pt"), rl.get("floating_drive", SOFT_DRIVE), device)

@@ -187,6 +187,12 @@ def _collect(cfg, store, work, console) -> int:
     work.mkdir(parents=True, exist_ok=True)
     for stale in work.glob("*.tmp"):  # a killed run's partial shard
         stale.unlink()
+    from decoup.viz.mcap_io import readable, shard_metadata
+
+    for kept in sorted(work.glob("shard-*.mcap")):  # a complete name on a damaged file: redo it, never trust it
+        if not readable(kept) or "shard" not in shard_metadata(kept):
+            console.print(f"shard {kept.name} is damaged (truncated or unreadable): collecting it again")
+            kept.unlink()
     plan = shard_plan(cfg)
     paths = [work / f"shard-{i:04d}.mcap" for i in range(len(plan))]
     todo = [i for i, p in enumerate(paths) if not p.exists()]

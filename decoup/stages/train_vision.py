@@ -258,7 +258,7 @@ def _resolve(store: ArtifactStore, ref: str, layout: str):
 def _load(art) -> dict[str, Ensemble]:
     out = {}
     for name in art.manifest["ensembles"]:
-        blob = torch.load(art.file(f"{name}.pt"), weights_only=False)
+        blob = art.torch_load(f"{name}.pt")
         ens = Ensemble(blob["members"], blob["out_dim"], tuple(blob["width"]), positions=tuple(blob["positions"]),
                        fields=tuple(blob["fields"]), crop=blob["crop"], points=blob.get("points", 0))
         ens.load_state_dict(blob["state_dict"])

@@ -198,3 +198,16 @@ def shard_metadata(path: Path) -> dict[str, dict]:
 
     with open(path, "rb") as f:
         return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+
+
+def readable(path: Path) -> bool:
+    """Does the file read back as a complete MCAP file (summary and metadata)? False for a truncated or foreign one."""
+    import struct
+
+    from mcap.exceptions import McapError
+
+    try:
+        shard_metadata(path)
+        return True
+    except (McapError, struct.error, ValueError, OSError, EOFError):
+        return False

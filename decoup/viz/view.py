@@ -47,8 +47,12 @@ def _view_rrd(p: Path) -> int:
 
 
 def _view_mcap(p: Path) -> int:
+    from decoup.viz.mcap_io import readable
     from decoup.viz.recording import mcap_summary
 
+    if not readable(p):
+        raise UserError(f"{p} is not a readable MCAP file (truncated or damaged)", "record it again (decoup eval "
+                        "eval.record=N or decoup collect)")
     channels = ", ".join(f"{topic} ({c['schema']}, {c['messages']})" for topic, c in mcap_summary(p).items())
     print(f"open {p} in Foxglove (File > Open local file); channels: {channels or 'none'}")
     return 0
