@@ -33,6 +33,8 @@ def claim(work: Path, stage: str):
 
 
 def die_with_parent() -> None:
-    """Linux: SIGKILL this process when its parent dies (a pool initializer; elsewhere a no-op)."""
+    """A pool worker: Ctrl-C is its parent's to handle (no traceback per worker), and on Linux it is SIGKILLed
+    when its parent dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)

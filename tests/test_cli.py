@@ -109,3 +109,27 @@ def test_a_read_only_outputs_dir_is_one_line_before_any_work(tmp_path):
         assert_user_error(run_main("eval", "preset=smoke", f"outputs_dir={ro}"), "not writable")
     finally:
         ro.chmod(0o700)
+
+
+@pytest.mark.sim
+def test_sigterm_ends_a_run_with_one_line_and_no_traceback(tmp_path):
+    """A scheduler's SIGTERM, like Ctrl-C: exit 130, one line saying what was kept and how to continue."""
+    import signal
+    import subprocess
+    import time
+
+    from tests.conftest import DECOUP, REPO
+
+    proc = subprocess.Popen([*DECOUP, "train-rl", "preset=smoke", "rl.total_steps=100000", "rl.workers=1",
+                             f"outputs_dir={tmp_path}"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    ckpt = None
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and ckpt is None:
+        ckpt = next(tmp_path.glob("train-rl/.work/*/checkpoints/LATEST"), None)  # it is training
+        time.sleep(0.5)
+    assert ckpt is not None and proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err, err[-2000:]
+    assert err.strip().splitlines()[-1].startswith("decoup: interrupted") and "resume=true" in err

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import signal
 import sys
 from collections.abc import Callable
 
@@ -267,6 +268,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)  # the machine's fault, not the code's: one line
 
 
@@ -283,13 +288,15 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "run", None):
         parser.print_help()
         return 0 if args.command is None else 2
+    signal.signal(signal.SIGTERM, _interrupt)  # a scheduler's stop ends the run like Ctrl-C
     try:
         code = args.run(args) or 0
     except UserError as exc:
         sys.stderr.write(f"decoup: error: {exc}\n")
         code = exc.exit_code
     except KeyboardInterrupt:
-        sys.stderr.write("decoup: interrupted\n")
+        sys.stderr.write("decoup: interrupted; finished artifacts, checkpoints and shards are kept: the same command "
+                         "with resume=true continues\n")
         code = 130
     except OSError as exc:
         if exc.errno not in DISK_ERRORS:
