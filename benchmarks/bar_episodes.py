@@ -1,5 +1,5 @@
 """Re-run the bar-handle episodes of a `results` artifact with the worlds' physics or the skill's commands changed,
-and compare episode by episode (what robot-s loses on bar handles, BENCHMARKS.md "Whole-body control", session 14).
+and compare episode by episode (what robot-s loses on bar handles).
 
     .venv/bin/python benchmarks/bar_episodes.py --policy <id> --ref <results id> [--agent robot|ee]
         [--pos-iters 15] [--vel-iters 1] [--sim-freq 100] [--both-worlds] [--act-noise 0.0] [key=value ...]

@@ -1,4 +1,4 @@
-"""A check for issue 8: replay a demonstration dataset's recorded 13-D robot actions open-loop in a fresh robot env
+"""A check of the demonstrations: replay a demonstration dataset's recorded 13-D robot actions open-loop in a fresh robot env
 (same reset seed and cabinet as `decoup collect` used) and report whether each episode still succeeds. If it does,
 recorded and applied actions agree, and a baseline's failure is the learner's, not the data path's.
 

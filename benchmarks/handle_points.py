@@ -1,6 +1,6 @@
 """How much of the handle do the robot's cameras show? Per dataset: frames, collect speed, and the number of target
 handle points in the fused 1200-point clouds (all frames, and frames with a robot point within --near of the
-handle). The handle estimate errs by 2-6 cm with fewer than 10 handle points and ~0.5 cm with more (BENCHMARKS.md).
+handle).
 
     .venv/bin/python benchmarks/handle_points.py DATASET [DATASET ...] [--near 0.08] [--outputs-dir outputs]
 """

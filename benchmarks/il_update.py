@@ -1,4 +1,4 @@
-"""What one train-il gradient step costs, BC against BCQ, at the batch sizes the documented runs used (issue 8).
+"""What one train-il gradient step costs, BC against BCQ, at given batch sizes.
 Synthetic batches of the real shapes (il.points points of 9 channels, the egocentric features, 13-D actions), the
 default network sizes, the machine's torch threads; interleaved rounds, so the ratios hold on a busy machine.
 

@@ -1,6 +1,5 @@
 """Step-by-step trace of robot-s episodes: where the robot's hand and the floating hand are after each step, which
-bodies touch in each world (summed contact impulse, N s), the fingers and the cabinet joints (BENCHMARKS.md,
-"Whole-body control", sessions 14 and 15).
+bodies touch in each world (summed contact impulse, N s), the fingers and the cabinet joints.
 
     .venv/bin/python benchmarks/trace_episode.py --policy <id> --split train|test SEED:EPISODE [...] [key=value ...]
 

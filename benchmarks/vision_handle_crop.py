@@ -1,4 +1,4 @@
-"""An experiment for issue 6: a handle network that sees only the points nearest the anchor.
+"""An experiment: a handle network that sees only the points nearest the anchor.
 
 One PointNet (width [64, 128, 128]) is trained on the k points of each cloud nearest its anchor (the handle
 points' centroid; `decoup.vision.pointnet.anchor`) to predict the handle position relative to the anchor.

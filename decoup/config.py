@@ -51,12 +51,12 @@ class RobotConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     locked_joints: list[str] = field(default_factory=list)  # e.g. [right_panda_joint4]: zero velocity bounds
     # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit); empty = the
-    # drive the skill trained with (rl.floating_drive). A stiffer one than the skill's gained nothing (BENCHMARKS.md,
-    # "Session 12").
+    # drive the skill trained with (rl.floating_drive).
     reference_drive: list[float] = field(default_factory=list)
     # The hand pose the robot tracks each step: commanded (where the skill's step drives the floating hand) or
     # reached (where it got to: the paper's x_h,t+dt read literally). They differ where the floating hand presses
-    # on something; tracking the reached pose loses that push (decoup/control/sync.py, BENCHMARKS.md "Session 14").
+    # on something; tracking the reached pose loses that push (decoup/control/sync.py; BENCHMARKS.md, "Defaults
+    # checked on val").
     track: str = "commanded"
 
 
@@ -118,8 +118,8 @@ class RLConfig:
     # following it will put it (decoup/rl/torchrl_env.py). Its evaluations run clean. 0 = off.
     execution_noise: float = 0.0
     # The floating gripper's virtual-joint velocity drive while the skill trains (damping N s/m, force limit N).
-    # Stiff, like the arm-held hand it stands for: under the soft [1e3, 200] of earlier skills closing fingers push
-    # the hand a few mm, and those skills lost more on the robot (BENCHMARKS.md, "Whole-body control", "Session 13").
+    # Stiff, like the arm-held hand it stands for: under a soft one ([1e3, 200]) the closing fingers push the hand a
+    # few mm, which an arm-held hand does not allow.
     floating_drive: list[float] = field(default_factory=lambda: [1e4, 2000.0])
     workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
@@ -136,8 +136,8 @@ class EvalConfig:
     policy: str = "latest"  # a policy artifact: run id, path or latest; or "oracle" (the scripted opener)
     vision: str = "latest"  # the vision artifact for state=vision
     # state=vision: the estimated travel is raised to at least the estimated opening plus this (m). The travel is
-    # hidden while the drawer is closed (the ensemble guesses ~the training mean, 12 cm short on the deepest test
-    # drawer), and a skill that thinks the drawer fully open stops pulling; the joint limit stops it instead.
+    # hidden while the drawer is closed (the ensemble guesses near the training drawers' travel), and a skill that
+    # thinks the drawer fully open stops pulling; the joint limit stops it instead. Chosen on val (BENCHMARKS.md).
     open_margin: float = 0.1
     il_policy: str = ""  # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
     workers: int = 1  # processes; episodes are seeded, so results do not depend on it
@@ -176,17 +176,17 @@ class VisionConfig:
     lr: float = 1e-3
     val_fraction: float = 0.2  # of episodes
     patience: int = 5
-    # Per-point layer widths. 128 rather than 256 last: ~25% less inference time (the per-step cost in the loop,
-    # benchmarks/vision.py) at no measured loss of accuracy on the quick dataset (BENCHMARKS.md).
+    # Per-point layer widths; 128 rather than 256 last: less inference time, the per-step cost in the loop
+    # (benchmarks/vision.py).
     width: list[int] = field(default_factory=lambda: [64, 128, 128])
     # Points the static and dynamic ensembles see: a fresh random subset of the 1200 for every training batch
-    # (augments the few training episodes), every k-th point at inference (half the per-step cost of all 1200 at
-    # the same error: BENCHMARKS.md). 0 = all. The handle ensemble sees its crop of the full cloud.
+    # (augments the few training episodes), every k-th point at inference (half the per-step cost of all 1200).
+    # 0 = all. The handle ensemble sees its crop of the full cloud.
     train_points: int = 600
     # Beyond the paper: a third ensemble sees only the cloud's N points nearest its anchor and predicts the handle
-    # pose, replacing the dynamic ensemble's. The global network memorizes the training handles (2.3 cm on test
-    # cabinets where the handle is seen, worse than the handle points' centroid); the crop generalizes (1.1 cm,
-    # benchmarks/vision_handle_crop.py). 0 = no handle ensemble (the paper's two).
+    # pose, replacing the dynamic ensemble's: local geometry generalizes to unseen handles, where the whole-cloud
+    # network learns the training cabinets (held-out errors on val in BENCHMARKS.md, "Vision"). 0 = no handle
+    # ensemble (the paper's two).
     handle_points: int = 128
 
 

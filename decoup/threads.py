@@ -1,5 +1,5 @@
 """Torch intra-op threads. The simulator's tensors are tiny: extra threads only add synchronization, and on a
-loaded 2-core machine they make every small op several times slower (BENCHMARKS.md). Simulation runs with one
+loaded 2-core machine they make every small op several times slower (`benchmarks/threads.py`). Simulation runs with one
 thread; learning (matrix products) keeps the machine's threads.
 """
 

@@ -244,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
                  stage("report"))
     _add_command(sub, "pipeline", "the whole experiment: train-rl, collect, train-vision, eval, report (resumable)",
                  "Run train-rl (floating gripper, and SAC-robot when pipeline.variants has it), collect (train and "
-                 "test cabinets), train-vision, eval of every variant in pipeline.variants on every split in "
+                 "val cabinets), train-vision, eval of every variant in pipeline.variants on every split in "
                  "pipeline.splits, and report. A step whose configuration and inputs are unchanged since it last "
                  "finished is skipped; a killed run re-run with the same command continues where it stopped.",
                  COMMON_FLAGS + CABINET_FLAGS[1:3], stage("pipeline"))

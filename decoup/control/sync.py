@@ -18,7 +18,7 @@ Each control step (`RobotTracker.step`):
 Why `commanded`: where the floating hand presses on a handle, its drive stops it short of the commanded pose, and
 the push is what holds and pulls the handle. A robot sent to the reached pose gets there without pushing, so the
 contact the skill relied on is lost; sent to the commanded pose, its arm drives push as the floating hand's did. In
-free space the two poses are the same. (BENCHMARKS.md, "Whole-body control", "Session 14".)
+free space the two poses are the same (BENCHMARKS.md, "Defaults checked on val").
 """
 
 from __future__ import annotations

@@ -13,8 +13,8 @@ input:
   learned and produced in the base frame (`to_base_action` / `to_world_action`; both limits are equal, so a
   rotation of the normalized pair is a rotation of the velocity).
 
-With world-frame clouds and actions, 60 demonstrations gave 0 / 0 success (BENCHMARKS.md, issue 8): the policy had
-to learn every base pose and cabinet position from 15 cabinets. Features are normalized by the demonstration set's
+In world-frame clouds and actions the policy would have to learn every base pose and cabinet position from 15
+cabinets. Features are normalized by the demonstration set's
 mean and std (buffers of the encoder, saved with the weights).
 """
 

@@ -12,13 +12,13 @@ early by succeeding is never worse than continuing).
 Beyond the paper, `handle_noise` = (offset, jitter) corrupts the handle positions the agent observes (handle_pose
 and handle_open_pose together, as the vision estimate errs): a Gaussian offset (std in m per axis) drawn at each
 reset and held for the episode, plus fresh Gaussian jitter each step. A skill trained on it expects the ~1 cm
-errors of the vision ensembles (BENCHMARKS.md, "Vision"). Reward and success stay those of the true state. The
+errors of the vision ensembles. Reward and success stay those of the true state. The
 draws come from torch's global generator, which train-rl checkpoints.
 
 Beyond the paper, `execution_noise` (std, in normalized action units) perturbs the floating gripper's six
 virtual-joint velocity commands each step before the simulator executes them; the transition records the commanded
 action. 0.1 moves the hand up to a few millimetres a step from where the skill sent it: the tracking error of the
-robot that will follow the skill (BENCHMARKS.md, "Session 12"). Fingers are not perturbed; SAC-robot, which
+robot that will follow the skill. Fingers are not perturbed; SAC-robot, which
 trains on the robot itself, is not either.
 """
 

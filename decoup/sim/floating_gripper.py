@@ -23,9 +23,8 @@ MAX_LIN_VEL = 0.5  # m/s
 MAX_ANG_VEL = 1.0  # rad/s
 JOINT_VEL_SCALE = np.array([MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3)  # normalized action -> virtual joint velocity
 # The virtual joints' velocity drive (`rl.floating_drive`): damping (N s/m, N m s/rad), force limit (N, N m); the
-# task sets `drive` per world. Skills trained before session 13 had SOFT_DRIVE: there the closing fingers push the
-# hand a few mm, which an arm-held hand does not allow. Skills trained on the stiff one lose less on the robot
-# (BENCHMARKS.md, "Whole-body control", "Session 13").
+# task sets `drive` per world. Under SOFT_DRIVE the closing fingers push the hand a few mm, which an arm-held hand
+# does not allow; the skill trains on the stiff TRAIN_DRIVE.
 TRAIN_DRIVE = (1e4, 2000.0)
 SOFT_DRIVE = (1e3, 200.0)
 FINGER_LIMITS = (-0.01, 0.04)  # m; below zero squeezes thin handles

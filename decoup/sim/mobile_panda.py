@@ -37,9 +37,9 @@ ROBOT_COLLISION_BIT = 30  # shared with the ground only: the robot does not touc
 REST_LIFT = 0.654
 REST_ARM = [1.051, -1.033, -1.59, -2.129, 1.91, 2.851, 0.901]
 # PhysX enforces a joint's velocity cap closely, not exactly: the kick of an impact (the hand hitting a handle at
-# speed) passes it for one step, by up to 2.4% (session 13) and 3.3% (session 15) seen. The caps sit 5% inside
-# the configured limits, and the QP bounds its commands there too (`control.sync`), so measured joint speeds stay
-# under the limits (BENCHMARKS.md, "Whole-body control", "Session 13" and "Session 15").
+# speed) has passed it for one step by a few per cent. The caps sit 5% inside the configured limits, and the QP
+# bounds its commands there too (`control.sync`), so measured joint speeds stay under the limits
+# (`tests/test_eval.py` checks max |q̇| < π).
 VEL_CAP_MARGIN = 0.95
 HAND_REST_IN_BASE = (0.5, -0.3, 0.7)  # where the rest configuration puts the hand, in the base frame
 

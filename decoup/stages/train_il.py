@@ -148,7 +148,7 @@ class Trainer:
         for k, o in self.optims.items():
             o.load_state_dict(state["optim"][k])
         self.step, self.rows, self.acc = state["step"], state["rows"], state["acc"]
-        self.wall_s = state.get("wall_s", 0.0)  # checkpoints before session 10 lack it
+        self.wall_s = state["wall_s"]
         torch.set_rng_state(state["rng"])
         if state["cuda_rng"] is not None:
             torch.cuda.set_rng_state_all(state["cuda_rng"])

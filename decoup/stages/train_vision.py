@@ -6,7 +6,7 @@ stopping, L2 on normalized targets.
 
 The MCAP shards are decoded once into a cached tensor file keyed by the dataset's file hashes
 (<outputs_dir>/cache/). Metrics on held-out frames (the validation episodes, or `vision.heldout_dataset`, e.g. one
-collected on the test cabinets): handle position error (cm), opening error (cm), handle orientation error (deg),
+collected on the val cabinets): handle position error (cm), opening error (cm), handle orientation error (deg),
 per member and for the ensemble mean, and the ensemble's spread; also the dynamic ensemble alone and the handle
 points' centroid alone, for comparison. Artifact `vision`: <ensemble>.pt, metrics.json, loss_curves.png, the
 state layout it predicts.

@@ -9,9 +9,9 @@ step: the dynamic one, then the handle one (if the artifact has it), whose handl
 Beyond the paper, the fully-open poses are not taken from the static ensemble when the training data shows the
 drawers opening along one fixed direction of their link frame (`open_axis`, recorded by train-vision): they are
 the current handle and link estimates moved by the remaining travel (travel - opening) along that direction.
-Regressed from the whole cloud they erred by ~6 cm and cost robot-v ~40% of its success; the handle crop is
-accurate to ~1 cm where the cloud shows handle points (benchmarks/vision_field_ablation.py, BENCHMARKS.md). With
-the same direction, the handle is carried through the clouds that show none of its points (`_track_handle`)."""
+Regressed from the whole cloud, far-away poses err by centimetres, while the handle crop is accurate where the
+cloud shows handle points (`benchmarks/vision_field_ablation.py` measures what each field costs). With the same
+direction, the handle is carried through the clouds that show none of its points (`_track_handle`)."""
 
 from __future__ import annotations
 
@@ -79,11 +79,11 @@ class StateEstimator:
         """Takes the ensembles for inference: they are put in eval mode with BatchNorm folded (in place).
         `open_axis`: the drawers' opening direction in their link frame (None: the static ensemble's open poses).
         `open_margin` (m): the travel is taken to be at least the current opening plus this. No camera sees the
-        travel while the drawer is closed (the static ensemble guesses near the training mean, 12 cm short on the
-        deepest test drawer), and a skill told the drawer is fully open stops pulling; so the drawer is assumed
-        to open further until the joint limit stops it. While it is closed the estimate stays as it is: adding
-        the margin to it from the start shows the skill drawers deeper than any it trained on, and it missed
-        grasps it makes with the true travel (robot-v 0.667 against 0.867, BENCHMARKS.md)."""
+        travel while the drawer is closed (the static ensemble guesses near the training drawers' travel, short on a
+        deeper drawer), and a skill told the drawer is fully open stops pulling; so the drawer is assumed to open
+        further until the joint limit stops it. While it is closed the estimate stays as it is: adding the margin
+        to it from the start shows the skill drawers deeper than any it trained on. The margin was chosen on the
+        val cabinets (BENCHMARKS.md, "Defaults checked on val")."""
         for ens in ensembles.values():
             ens.eval()
             for m in ens.members:

@@ -6,8 +6,7 @@ Targets are normalized by the training set's mean and std; the loss is L2.
 
 Beyond the paper: every cloud is translated so that its anchor (the centroid of the handle's points, or of the
 drawer's where the handle is not seen, or of all non-robot points) is the origin, and positions are predicted
-relative to it. The network then learns a small residual instead of world coordinates: on the quick dataset
-the handle error on test cabinets fell from 6.9 cm to ~2 cm (one member, same data; BENCHMARKS.md). An ensemble
+relative to it. The network then learns a small residual instead of world coordinates. An ensemble
 with `crop=k` sees only the k points nearest the anchor (the handle ensemble): local geometry, which generalizes
 to unseen handles better than the whole cabinet, which the network memorizes. The other (global) ensembles see
 `points` of the cloud's points: a random subset per training batch, every k-th point at inference (the cloud is
@@ -72,7 +71,7 @@ class PointNet(nn.Module):
 
     def fold_batchnorm(self) -> None:
         """Inference only: every Conv1d + BatchNorm1d pair becomes one Conv1d computing the same eval-mode function
-        (one op less per layer: ~0.1 ms of a ~1 ms member on CPU; BENCHMARKS.md)."""
+        (one op less per layer)."""
         mods, out, i = list(self.point_mlp), [], 0
         while i < len(mods):
             if isinstance(mods[i], nn.Conv1d) and i + 1 < len(mods) and isinstance(mods[i + 1], nn.BatchNorm1d):
