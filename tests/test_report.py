@@ -17,7 +17,7 @@ BASE = config.to_dict(config.load(["preset=smoke"]))
 
 
 def _results(store, variant, split, success, lengths, *, controller=None, train_size=15, split_id=0, locked=(),
-             traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, **metrics):
+             traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, track="commanded", **metrics):
     """A results artifact as `decoup eval` writes it: per-seed rates aggregated with the shared mean_ci95. Its
     train_size and split_id are the eval command's; the report takes a learned skill's from the skill."""
     seeds = list(range(len(success)))
@@ -26,7 +26,7 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
     cfg["seed"] = eval_seed
     cfg["cabinets"].update(split=split, train_size=train_size, split_id=split_id)
     cfg["eval"].update(seeds=seeds, controller=controller or "qp")
-    cfg["robot"]["locked_joints"] = list(locked)
+    cfg["robot"].update(locked_joints=list(locked), track=track)
     info = dict(variant=variant, controller=controller, split=split, train_size=train_size, split_id=split_id,
                 skill=skill, locked_joints=list(locked),
                 aggregated=dict(episodes=episodes * len(seeds), seeds=seeds, success_rate=sr, success_ci95=sci,
@@ -155,6 +155,21 @@ def test_two_evaluations_of_one_skill_are_one_training_seed(tmp_path):
     cell = report._one(report.load_results(s)[0], variant="ee-s", split="test")
     assert len(cell.members) == 2 and cell.agg["training_seeds"] == [3, 4]
     assert report.fmt_n(cell) == "2 x 10" and cell.agg["success_rate"] == pytest.approx(0.7)
+
+
+def test_an_evaluation_setting_off_its_default_is_an_experiment_not_a_table_cell(tmp_path):
+    s = ArtifactStore(tmp_path)
+    skill = _policy(s, "floating_gripper")
+    _results(s, "robot-s", "val", [0.9], [80], controller="qp", skill=skill, episodes=10)
+    _results(s, "robot-s", "test", [0.5], [90], controller="qp", skill=skill, episodes=10)
+    _results(s, "robot-s", "test", [0.1], [190], controller="qp", skill=skill, episodes=10, track="reached")
+    _results(s, "robot-s", "val", [0.2], [180], controller="qp", skill=skill, episodes=10, track="reached")
+    _, text = _run(s)
+    assert "| robot-s | quick | — | 0.50 [" in _section(text, "Table I")  # the newer reached run stays out
+    experiments = _section(text, "Evaluation settings off their defaults")
+    assert "| robot-s | val | defaults | 0.90 [" in experiments and "| robot-s | val | robot.track=reached | 0.20 [" \
+        in experiments and "| robot-s | test | robot.track=reached | 0.10 [" in experiments
+    assert "0.20" not in _section(text, "Controllers")
 
 
 def test_recipes_make_separate_rows(tmp_path):

@@ -9,6 +9,7 @@ and publishes a `report` artifact: report.md and the PNGs it links. A section wh
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import shutil
 import tempfile
@@ -69,6 +70,9 @@ class Result:
     seed: int | None = None  # the skill's training seed (None for the oracle)
     recipe: str = ""  # the preset the skill was trained with (quick: ours, paper: the paper's)
     pooled: tuple[Result, ...] = ()  # a cell pooled over training seeds: its members
+    # Evaluation settings off their defaults (e.g. robot.track=reached, eval.open_margin=0): an experiment, kept
+    # out of the main tables and never grouped with the default runs.
+    changed: tuple[tuple[str, object], ...] = ()
 
     @property
     def learned(self) -> bool:
@@ -78,19 +82,22 @@ class Result:
     def group(self) -> tuple:
         """Results of one group are one measurement: the newest wins (two evaluations of a policy count once)."""
         return (self.variant, self.controller, self.split, self.train_size, self.split_id, self.locked, self.learned,
-                self.recipe, self.seed)
+                self.recipe, self.seed, self.changed)
 
     @property
     def label(self) -> str:
         ctrl = f" ({self.controller})" if self.controller else ""
         locked = f", locked {','.join(self.locked)}" if self.locked else ""
         skill = "oracle" if not self.learned else f"{self.recipe} recipe, training seed {self.seed}"
-        return f"{self.variant}{ctrl}, {self.split}, {self.train_size} cabinets, split {self.split_id}{locked}, {skill}"
+        changed = "".join(f", {k}={v}" for k, v in self.changed)
+        return (f"{self.variant}{ctrl}, {self.split}, {self.train_size} cabinets, split {self.split_id}{locked}, "
+                f"{skill}{changed}")
 
     @property
     def main(self) -> bool:
         """Counts for Tables I/II and Fig. 5: a learned skill, the full robot under the paper's QP controller."""
-        return self.learned and not self.locked and (self.variant not in TRACKED or self.controller == "qp")
+        return self.learned and not self.locked and not self.changed and (
+            self.variant not in TRACKED or self.controller == "qp")
 
     @property
     def members(self) -> tuple[Result, ...]:
@@ -107,11 +114,32 @@ def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, 
     return int(cfg["seed"]), str(cfg.get("preset_name", "")), int(cabinets["train_size"]), int(cabinets["split_id"])
 
 
+# Evaluation settings that define an experiment when off their default, and the variants that read them.
+SETTINGS = {"robot.track": TRACKED, "eval.open_margin": ("ee-v", "robot-v")}
+
+
+@functools.lru_cache(maxsize=1)
+def _defaults() -> dict:
+    return config.to_dict(config.load([]))
+
+
+def _changed(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
+    default = _defaults()
+    out = []
+    for key, variants in SETTINGS.items():
+        section, name = key.split(".")
+        value = cfg.get(section, {}).get(name, default[section][name])
+        if variant in variants and value != default[section][name]:
+            out.append((key, value))
+    return tuple(out)
+
+
 def _result(art: Artifact, store: ArtifactStore) -> Result:
     info = json.loads(art.file("eval_info.json").read_text())
     r = Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
                split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
-               locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"], skill=info["skill"])
+               locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"], skill=info["skill"],
+               changed=_changed(art.manifest.get("config", {}), info["variant"]))
     if not r.learned:
         return r
     kind = "il-policy" if r.variant in ("bc-robot", "bcq-robot") else "policy"
@@ -381,7 +409,8 @@ def _ablation_rows(results: list[Result], prov: Provenance, where: str, keys: li
 
 def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## Controllers and the constrained robot", ""]
-    pool = [r for r in results if r.learned and r.variant == "robot-s" and r.train_size == 15 and r.split_id == 0]
+    pool = [r for r in results if r.learned and not r.changed and r.variant == "robot-s" and r.train_size == 15
+            and r.split_id == 0]
     free = [r for r in pool if not r.locked]
     order = {c: i for i, c in enumerate(CONTROLLERS)}
     controllers = sorted({r.controller for r in free}, key=lambda c: (order.get(c, len(order)), str(c)))
@@ -402,6 +431,28 @@ def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
         [(f"{','.join(lj)} ({r.controller})", [r]) for lj in locked for r in find(pool, locked=lj)]
     header, rows = _ablation_rows([r for _, rs in keys for r in rs], prov, "locked joints", keys)
     return lines + md_table(["locked joints", *header], rows)
+
+
+def section_experiments(results: list[Result], prov: Provenance) -> list[str]:
+    """Learned skills evaluated with settings off their defaults, beside the default run of the same cell."""
+    lines = ["## Evaluation settings off their defaults", ""]
+    changed = [r for r in results if r.learned and r.changed]
+    if not changed:
+        return lines + ["None: every result used the default evaluation settings.", ""]
+    rows = []
+    keys = sorted({(r.variant, r.split, r.recipe, r.train_size, r.split_id) for r in changed})
+    for v, split, recipe, size, sid in keys:
+        cell = dict(variant=v, split=split, recipe=recipe, train_size=size, split_id=sid, locked=())
+        for setting, rs in [("defaults", [r for r in find(results, **cell) if r.learned and not r.changed])] + \
+                sorted(((", ".join(f"{k}={x}" for k, x in c), find(changed, changed=c, **cell))
+                        for c in {r.changed for r in find(changed, **cell)}), key=lambda t: t[0]):
+            r = _one([m for m in rs if m.variant not in TRACKED or m.controller == "qp"])
+            if r is None:
+                continue
+            prov.cite(f"settings, {v}, {split}, {setting}", r)
+            rows.append([v, split, setting, fmt_success(r), fmt_n(r), fmt(r.agg.get("mean_length"), None, 1)])
+    return lines + ["Each experiment beside the default run of the same skill and cabinets.", ""] + \
+        md_table(["variant", "split", "settings", "success", "n", "length"], rows)
 
 
 def _traces(r: Result) -> dict[str, np.ndarray] | None:
@@ -470,6 +521,7 @@ def build(results: list[Result], policies: dict[str, Artifact], skipped: list[st
     lines += section_train_size(results, out, prov)
     lines += section_table_ii(results, prov)
     lines += section_ablations(results, prov)
+    lines += section_experiments(results, prov)
     lines += section_joint_velocities(results, out, prov, vel_limit)
     lines += ["## Provenance", "", "Artifacts behind each number:", "", *prov.lines(), ""]
     if skipped:
