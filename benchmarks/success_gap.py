@@ -11,6 +11,8 @@ policies); its per-seed column then lists every artifact's evaluation seeds in t
 
 A gap is called clear when the two Wilson intervals do not overlap (which implies p < 0.05 here).
 `--by-family` adds successes / episodes per handle family of the target drawer (bar, knob, ledge).
+`--vision` adds, for vision variants, the grasp rate and the medians over episodes of the estimate's per-episode
+median errors (handle position, opening, travel estimate minus truth), for all, successful and failed episodes.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ def main() -> None:
     ap.add_argument("results", nargs="+", help="results artifact ids (or paths)")
     ap.add_argument("--outputs", default="outputs")
     ap.add_argument("--by-family", action="store_true", help="successes per handle family of the target drawer")
+    ap.add_argument("--vision", action="store_true", help="the vision estimate's errors per variant")
     a = ap.parse_args()
     store = ArtifactStore(a.outputs)
     rows = [load(store, r) for r in a.results]
@@ -75,6 +78,25 @@ def main() -> None:
                   f"intervals {'apart' if apart else 'overlap'}")
     if a.by_family:
         by_family(rows)
+    if a.vision:
+        vision_errors(rows)
+
+
+def vision_errors(rows: list[dict]) -> None:
+    keys = ("vision_handle_err_cm", "vision_opening_err_cm", "vision_travel_err_cm")
+    print("\n| variant | split | results | grasped | handle err (cm): all / ok / failed | opening err (cm) | "
+          "travel est. − true (cm) |\n|---|---|---|---:|---|---|---|")
+    for r in rows:
+        eps = [e for e in r["episodes"] if keys[0] in e]
+        if not eps:
+            continue
+        cells = []
+        for k in keys:
+            parts = [np.nanmedian([e[k] for e in sel]) if sel else float("nan")
+                     for sel in (eps, [e for e in eps if e["success"]], [e for e in eps if not e["success"]])]
+            cells.append(" / ".join(f"{x:.1f}" for x in parts))
+        grasp = np.mean([bool(e.get("grasped")) for e in eps])
+        print(f"| {r['variant']} | {r['split']} | `{r['id']}` | {grasp:.2f} | " + " | ".join(cells) + " |")
 
 
 def by_family(rows: list[dict]) -> None:
