@@ -65,7 +65,7 @@ def test_a_policy_is_never_tested_on_its_own_training_cabinets(tmp_path):
     for split in ("test", "val"):  # split 0's own held-out sides are unseen: the check passes
         check_unseen(config.load(["preset=smoke", f"cabinets.split={split}"]), store, {"policy": pid})
     unrecorded = _policy(store, SPLIT[0]["train"])
-    art = store.resolve("policy", unrecorded)
+    art = store.resolve("policy", unrecorded, verify=False)
     manifest = art.manifest | {}
     del manifest["trained_on"]
     (art.path / "manifest.json").write_text(json.dumps(manifest))
