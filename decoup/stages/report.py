@@ -270,7 +270,7 @@ PAPER_HEADER = ["paper success (train / test)", "paper length (train / test)"]
 def table_i(results: list[Result], prov: Provenance) -> tuple[list[str], list[list[str]]]:
     """Header and rows of Table I: learned skills on the fixed split with all 15 training cabinets, a row per
     variant and recipe."""
-    pool = [r for r in results if r.main and r.train_size == 15 and r.split_id == 0]
+    pool = [r for r in results if r.main and r.train_size == 15 and r.split_id == 0 and r.split in ("train", "test")]
     rows = []
     for v in VARIANTS:
         for recipe in sorted({r.recipe for r in find(pool, variant=v)}):
@@ -379,7 +379,8 @@ def _bar(r: Result) -> tuple[float, float]:
 
 def section_table_ii(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## Random splits (Table II)", ""]
-    pool = [r for r in results if r.main and r.train_size == 15 and r.split_id in (1, 2, 3)]
+    pool = [r for r in results if r.main and r.train_size == 15 and r.split_id in (1, 2, 3)
+            and r.split in ("train", "test")]
     rows = []
     for k in (1, 2, 3):
         for name, want in _rows(find(pool, split_id=k)):
