@@ -33,7 +33,8 @@ def main() -> None:
     collector = sac.make_collector(cfg, env, actor, total_frames=50, random_frames=50)
     batch = next(iter(collector)).reshape(-1).cpu()
     collector.shutdown()
-    print("| transitions | buffer capacity | whole storage (MB) | filled part (MB) | ratio |\n|---:|---:|---:|---:|---:|")
+    print("| transitions | buffer capacity | whole storage (MB) | filled part (MB) | ratio |\n"
+          "|---:|---:|---:|---:|---:|")
     for n in a.transitions:
         buffer = sac.make_replay_buffer(config.load(["rl.buffer_size=1000000"]))
         buffer.extend(torch.cat([batch] * math.ceil(n / len(batch)))[:n])

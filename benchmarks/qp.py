@@ -13,33 +13,33 @@ import numpy as np
 
 from decoup import config
 from decoup.control.qp import WholeBodyController
-from decoup.control.sync import OracleDriver, RobotTracker
-from decoup.sim.env import make_env
-from decoup.sim.oracle import Oracle
+from decoup.rollout import Hook, Rollout
+from decoup.sim import catalog
 
 
-def record(steps: int) -> list[tuple]:
-    cfg = config.load(["preset=smoke"])
-    fe, re = make_env(cfg), make_env(cfg, agent="mobile_panda")
-    tracker = RobotTracker(fe, re, OracleDriver(Oracle(fe)), controller="qp")
-    problems, orig = [], tracker.ctrl.solve
+class Problems(Hook):
+    """A rollout hook: the (J, twist, z, q) the controller solved at every step."""
 
-    def spy(J, xdot, z=None, q=None):
-        problems.append((J.copy(), xdot.copy(), z, None if q is None else q.copy()))
-        return orig(J, xdot, z, q)
+    def __init__(self):
+        self.problems = []
 
-    tracker.ctrl.solve = spy
-    seed = 0
-    while len(problems) < steps:
-        tracker.reset(seed, dict(reconfigure=True))
-        for _ in range(200):
-            *_, term, trunc, _ = tracker.step()
-            if bool(term[0]) or bool(trunc[0]) or len(problems) >= steps:
-                break
-        seed += 1
-    fe.close()
-    re.close()
-    return problems, tracker.limit, tracker.ctrl.position_limits
+    def after_step(self, rollout, t, out):
+        J, xdot, z, q = rollout.tracker.last_problem
+        self.problems.append((J.copy(), xdot.copy(), z, q.copy()))
+
+
+def record(steps: int) -> tuple[list[tuple], np.ndarray, tuple]:
+    cfg = config.load(["preset=smoke", "controller.kind=qp"])
+    rollout = Rollout(cfg, catalog.select(cfg.cabinets), None, "robot")
+    hook, seed = Problems(), 0
+    try:
+        while len(hook.problems) < steps:
+            rollout.episode(seed, dict(reconfigure=True), hooks=[hook])
+            seed += 1
+    finally:
+        rollout.close()
+    tracker = rollout.tracker
+    return hook.problems[:steps], tracker.limit, tracker.ctrl.position_limits
 
 
 def main():

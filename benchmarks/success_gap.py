@@ -59,7 +59,8 @@ def main() -> None:
     a = ap.parse_args()
     store = ArtifactStore(a.outputs)
     rows = [load(store, r) for r in a.results]
-    print("| variant | split | results | successes | success [Wilson 95%] | per seed | length | max arm |q̇| | steps over the arm limit |")
+    print("| variant | split | results | successes | success [Wilson 95%] | per seed | length | max arm |q̇| "
+          "| steps over the arm limit |")
     print("|---|---|---|---:|---|---|---:|---:|---:|")
     for r in rows:
         lo, hi = wilson(r["k"], r["n"])

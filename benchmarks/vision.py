@@ -1,6 +1,7 @@
 """Vision speed on this CPU: PointNet ensemble inference per control step (one 1200-point cloud; the default
 networks (the global ensembles on every other point), on all 1200 points, without the handle ensemble, and the
-earlier wider ones; the dynamic and handle ensembles each step, the static one once per episode) and MCAP read throughput (frames/s through decoup.viz.mcap_io.read_frames).
+earlier wider ones; the dynamic and handle ensembles each step, the static one once per episode) and MCAP read
+throughput (frames/s through decoup.viz.mcap_io.read_frames).
 
     .venv/bin/python benchmarks/vision.py [--members 3] [--frames 400] [--repeat 200]
 
@@ -33,7 +34,8 @@ def inference_ms(members: int, width: tuple[int, ...], handle_points: int, point
                  "dynamic": Ensemble(members, sum(SIZES[f] for f in DYNAMIC), width, fields=DYNAMIC, points=points)}
     if handle_points:
         ensembles["handle"] = Ensemble(members, 7, width, positions=(0,), fields=("handle_pose",), crop=handle_points)
-    est = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0])  # as train-vision records it: handle carried, open poses derived
+    # as train-vision records it: handle carried, open poses derived
+    est = StateEstimator(ensembles, open_axis=[-1.0, 0.0, 0.0])
     cloud = dict(xyz=torch.rand(1, 1200, 3), rgb=torch.rand(1, 1200, 3), mask=torch.rand(1, 1200, 3) > 0.7)
     for _ in range(10):
         est.observe(cloud)
@@ -74,7 +76,8 @@ def main() -> None:
     v = VisionConfig()
     default, crop, pts = tuple(v.width), v.handle_points, v.train_points
     for members, width, k, n in ((a.members, default, crop, pts), (a.members, default, crop, 0),
-                                 (a.members, default, 0, 0), (a.members, (64, 128, 256), 0, 0), (5, default, crop, pts)):
+                                 (a.members, default, 0, 0), (a.members, (64, 128, 256), 0, 0),
+                                 (5, default, crop, pts)):
         for threads in (1, 2):
             p50, p99 = inference_ms(members, width, k, n, a.repeat, threads)
             handle = f", handle crop {k}" if k else ", no handle ensemble"

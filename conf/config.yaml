@@ -7,7 +7,3 @@ defaults:
   - sim: cpu
   - preset: quick   # smoke (seconds, tests) | quick (the embedded default main job) | paper (the paper's budgets)
   - _self_
-
-outputs_dir: outputs   # where artifacts go: <outputs_dir>/<stage>/<run-id>/
-seed: 0
-device: auto           # auto | cpu | cuda (torch device for learning stages)

@@ -2,6 +2,8 @@
 
     <outputs_dir>/<stage>/<run-id>/manifest.json   kind, schema version, created, resolved config, code version,
                                                    parent ids, files with sha256, metrics summary
+    <outputs_dir>/<stage>/<run-id>/manifest.sha256 the manifest's own sha256: an edited or damaged manifest
+                                                   (metrics, file list) is refused like a damaged file
     <outputs_dir>/<stage>/.tmp-<run-id>/           where a run writes until it is complete
 
 A writer fills the temporary folder, hashes its files, writes the manifest last and renames the folder into
@@ -29,18 +31,21 @@ from decoup import __version__
 from decoup.errors import UserError
 
 MANIFEST = "manifest.json"
+MANIFEST_HASH = "manifest.sha256"
 TMP_PREFIX = ".tmp-"
 
-# Which command makes an artifact of each stage: named in "not found" errors. Stages add themselves here.
+# The artifact kinds (each stage's folder under outputs_dir), and the command that makes each: named in errors.
+PREVIEW, ORACLE, POLICY, RESULTS = "cabinet-preview", "oracle", "policy", "results"
+REPORT, DATASET, VISION, IL_POLICY = "report", "dataset", "vision", "il-policy"
 PRODUCERS: dict[str, str] = {
-    "cabinet-preview": "decoup cabinets preview",
-    "oracle": "decoup oracle",
-    "policy": "decoup train-rl",
-    "results": "decoup eval",
-    "report": "decoup report",
-    "dataset": "decoup collect",
-    "vision": "decoup train-vision",
-    "il-policy": "decoup train-il",
+    PREVIEW: "decoup cabinets preview",
+    ORACLE: "decoup oracle",
+    POLICY: "decoup train-rl",
+    RESULTS: "decoup eval",
+    REPORT: "decoup report",
+    DATASET: "decoup collect",
+    VISION: "decoup train-vision",
+    IL_POLICY: "decoup train-il",
 }
 
 
@@ -89,6 +94,35 @@ def write_json_atomic(path: Path, data: Any) -> None:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def write_manifest(folder: Path, manifest: dict) -> None:
+    """The manifest and its sidecar hash: the only way a manifest is written."""
+    write_json_atomic(folder / MANIFEST, manifest)
+    tmp = tmp_path(folder / MANIFEST_HASH)
+    tmp.write_text(sha256_file(folder / MANIFEST) + "\n")
+    os.replace(tmp, folder / MANIFEST_HASH)
+
+
+class DamagedManifest(Exception):
+    """A manifest that is missing, unreadable, or not the one its artifact was published with."""
+
+
+def read_manifest(folder: Path) -> dict:
+    try:
+        text = (folder / MANIFEST).read_bytes()
+        manifest = json.loads(text)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DamagedManifest(f"{MANIFEST} is missing or unreadable ({type(exc).__name__})") from None
+    try:
+        recorded = (folder / MANIFEST_HASH).read_text().strip()
+    except OSError:
+        raise DamagedManifest(f"{MANIFEST_HASH} is missing") from None
+    if hashlib.sha256(text).hexdigest() != recorded:
+        raise DamagedManifest(f"{MANIFEST} was changed after publishing (it fails {MANIFEST_HASH})")
+    if not isinstance(manifest, dict):
+        raise DamagedManifest(f"{MANIFEST} is not an object")
+    return manifest
 
 
 @dataclass
@@ -168,7 +202,7 @@ class ArtifactStore:
                 "metrics": writer.metrics,
                 **writer.extra,
             }
-            write_json_atomic(tmp / MANIFEST, manifest)
+            write_manifest(tmp, manifest)
             os.rename(tmp, final)  # atomic on one filesystem: the artifact appears whole or not at all
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -183,8 +217,8 @@ class ArtifactStore:
             for d in stage_dir.iterdir():
                 if d.name.startswith(TMP_PREFIX) or not (d / MANIFEST).is_file():
                     continue
-                with contextlib.suppress(json.JSONDecodeError, OSError):
-                    found.append(Artifact(d, json.loads((d / MANIFEST).read_text())))
+                with contextlib.suppress(DamagedManifest):
+                    found.append(Artifact(d, read_manifest(d)))
         return sorted(found, key=lambda a: (a.manifest.get("created", ""), a.path.name))
 
     def resolve(self, kind: str, ref: str = "latest", *, schema_version: int | None = None,
@@ -193,14 +227,15 @@ class ArtifactStore:
         maker = PRODUCERS.get(kind, f"the '{kind}' stage")
         if ref == "latest":
             items = self.list(kind)
+            damaged = self._damaged_after(kind, items[-1].path.name if items else "")
+            if damaged:  # 'latest' would silently be an older artifact than the user's newest run
+                older = f" (older: {items[-1].path.name})" if items else ""
+                raise UserError(f"the newest {kind} artifact {damaged[0]} is damaged: {damaged[1]}",
+                                f"delete it, or name the artifact you want by id{older}")
             if not items:
                 raise UserError(f"no {kind} artifact under {self.root / kind}",
                                 f"run '{maker}' first (or set outputs_dir=PATH to where one is)")
             path = items[-1].path
-            damaged = self._damaged_after(kind, path.name)
-            if damaged:  # 'latest' would silently be an older artifact than the user's newest run
-                raise UserError(f"the newest {kind} artifact {damaged} has a missing or unreadable manifest.json",
-                                f"delete it, or name the artifact you want by id (older: {path.name})")
         else:
             path = Path(ref)
             if not (path / MANIFEST).is_file():
@@ -209,10 +244,9 @@ class ArtifactStore:
                 raise UserError(f"{kind} artifact '{ref}' not found (looked for {path / MANIFEST})",
                                 f"give a run id from '{self.root / kind}', a path, or 'latest'; '{maker}' makes one")
         try:
-            manifest = json.loads((path / MANIFEST).read_text())
-        except (json.JSONDecodeError, OSError) as exc:
-            raise UserError(f"corrupted artifact {path}: manifest.json unreadable ({exc})",
-                            f"delete it and rerun '{maker}'") from None
+            manifest = read_manifest(path)
+        except DamagedManifest as exc:
+            raise UserError(f"corrupted artifact {path}: {exc}", f"delete it and rerun '{maker}'") from None
         art = Artifact(path, manifest)
         if art.manifest.get("kind") != kind:
             raise UserError(f"incompatible artifact {path}: kind '{art.manifest.get('kind')}', expected '{kind}'",
@@ -230,16 +264,17 @@ class ArtifactStore:
             self.verify(art, maker)
         return art
 
-    def _damaged_after(self, kind: str, run_id: str) -> Path | None:
-        """A folder of this stage named after run_id (ids begin with their time) whose manifest cannot be read."""
-        for d in sorted((self.root / kind).iterdir(), reverse=True):
+    def _damaged_after(self, kind: str, run_id: str) -> tuple[Path, str] | None:
+        """A folder of this stage named after run_id (ids begin with their time) whose manifest is damaged."""
+        stage_dir = self.root / kind
+        for d in sorted(stage_dir.iterdir() if stage_dir.is_dir() else [], reverse=True):
             if d.name <= run_id:
                 break
-            if d.is_dir() and not d.name.startswith(TMP_PREFIX):
+            if d.is_dir() and not d.name.startswith("."):  # .tmp-<id>, .work: not artifacts
                 try:
-                    json.loads((d / MANIFEST).read_text())
-                except (OSError, json.JSONDecodeError):
-                    return d
+                    read_manifest(d)
+                except DamagedManifest as exc:
+                    return d, str(exc)
         return None
 
     @staticmethod
@@ -247,8 +282,8 @@ class ArtifactStore:
         files = art.manifest.get("files")
         if not isinstance(files, dict) or not files:
             raise UserError(f"corrupted artifact {art.path}: its manifest lists no files", f"rerun '{maker}'")
-        unlisted = sorted(str(p.relative_to(art.path)) for p in art.path.rglob("*")
-                          if p.is_file() and p.name != MANIFEST and str(p.relative_to(art.path)) not in files)
+        names = (str(p.relative_to(art.path)) for p in art.path.rglob("*") if p.is_file())
+        unlisted = sorted(n for n in names if n not in files and n not in (MANIFEST, MANIFEST_HASH))
         if unlisted:
             raise UserError(f"corrupted artifact {art.path}: file '{unlisted[0]}' is not in its manifest",
                             f"delete the artifact and rerun '{maker}'")

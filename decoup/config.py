@@ -10,6 +10,7 @@ import hashlib
 import json
 import math
 import os
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from decoup import seeds
 from decoup.errors import UserError
+from decoup.variants import VARIANTS
 
 CONF_DIR = Path(os.environ.get("DECOUP_CONF", Path(__file__).resolve().parent.parent / "conf"))
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -47,12 +49,24 @@ class CameraConfig:
 class RobotConfig:
     name: str = "mobile_panda"
     arm_vel_limit: float = 3.141592653589793  # rad/s, the paper's joint velocity limit
-    base_vel_limit: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5, 0.5])  # x, y (m/s), yaw (rad/s), lift (m/s)
+    # x, y (m/s), yaw (rad/s), lift (m/s)
+    base_vel_limit: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5, 0.5])
     camera: CameraConfig = field(default_factory=CameraConfig)
     locked_joints: list[str] = field(default_factory=list)  # e.g. [right_panda_joint4]: zero velocity bounds
     # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit); empty = the
     # drive the skill trained with (rl.floating_drive).
     reference_drive: list[float] = field(default_factory=list)
+
+
+@dataclass
+class ControllerConfig:
+    """How the robot follows the floating gripper, wherever it does (eval, collect, SAC-robot's demonstrations):
+    read by `decoup/rollout.py` only."""
+
+    kind: str = "qp"  # qp (the paper) | qp_uniform (C = I, no look-ahead) | ik (plain velocity IK)
+    lookahead_k: int = 10  # steps the skill is rolled ahead to decide the joint weighting
+    omega1: float = 20.0  # the weight of the joints that should not move (the base when the arm alone reaches)
+    omega2: float = 0.1  # the weight of the joints that should
     # The hand pose the robot tracks each step: commanded (where the skill's step drives the floating hand) or
     # reached (where it got to: the paper's x_h,t+dt read literally). They differ where the floating hand presses
     # on something; tracking the reached pose loses that push (decoup/control/sync.py; BENCHMARKS.md, "Defaults
@@ -100,7 +114,8 @@ class RLConfig:
     gamma: float = 0.97
     tau: float = 0.005
     alpha_init: float = 0.2
-    reward_shift: float = -1.0  # added to the normalized dense reward: <= 0, so success ending an episode is never worse
+    # added to the normalized dense reward: <= 0, so success ending an episode is never worse
+    reward_shift: float = -1.0
     # Beyond the paper: scripted-oracle episodes kept in a second buffer; each batch draws demo_ratio from it
     # (RLPD's symmetric sampling). Their env steps count toward total_steps. 0 = the paper's pure SAC. For
     # SAC-robot (rl.agent=mobile_panda) the robot performs the oracle through the whole-body QP (decoup/rl/demos.py).
@@ -139,15 +154,17 @@ class EvalConfig:
     # hidden while the drawer is closed (the ensemble guesses near the training drawers' travel), and a skill that
     # thinks the drawer fully open stops pulling; the joint limit stops it instead. Chosen on val (BENCHMARKS.md).
     open_margin: float = 0.1
-    il_policy: str = ""  # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
+    # Ablations of how exactly the skill needs the handle (no vision): it is given the true state with the handle
+    # position moved by a constant offset (m, world frame, [] = none) and/or fresh Gaussian noise per step and axis
+    # (std, m). Results off these defaults are experiments in the report, never Table I.
+    handle_offset: list[float] = field(default_factory=list)
+    handle_noise: float = 0.0
+    # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
+    il_policy: str = ""
     workers: int = 1  # processes; episodes are seeded, so results do not depend on it
     record: int = 0  # record the first N episodes (seed eval.seeds[0]) as rerun .rrd + MCAP files
-    controller: str = "qp"  # qp (the paper) | qp_uniform (C = I, no look-ahead) | ik (plain velocity IK)
     seeds: list[int] = field(default_factory=lambda: [0])
     episodes: int = 10  # per seed; cabinets of the split taken in turn
-    lookahead_k: int = 10
-    omega1: float = 20.0
-    omega2: float = 0.1
 
 
 @dataclass
@@ -159,7 +176,6 @@ class CollectConfig:
     episodes: int = 20
     episodes_per_shard: int = 5
     max_steps: int = 200  # frames per episode at most
-    controller: str = "qp"
     workers: int = 1  # processes, one shard at a time each
     demos: bool = False  # also record the robot's applied 13-D action, reward and done per frame (train-il's input)
 
@@ -169,7 +185,8 @@ class VisionConfig:
     """`decoup train-vision`: static and dynamic PointNet ensembles (and a handle ensemble on a crop)."""
 
     dataset: str = "latest"  # the dataset artifact to train on
-    heldout_dataset: str = ""  # optional held-out dataset for the metrics (collected with --split val, or test to report)
+    # optional held-out dataset for the metrics (collected with --split val, or test to report)
+    heldout_dataset: str = ""
     members: int = 3
     epochs: int = 30
     batch_size: int = 64
@@ -229,6 +246,7 @@ class Config:
     device: str = "auto"  # auto | cpu | cuda
     cabinets: CabinetsConfig = field(default_factory=CabinetsConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     preview: PreviewConfig = field(default_factory=PreviewConfig)
     oracle: OracleConfig = field(default_factory=OracleConfig)
@@ -241,7 +259,6 @@ class Config:
     resume: bool = False  # continue the last checkpoint of a run with the same configuration
 
 
-VARIANTS = ("ee-s", "robot-s", "ee-v", "robot-v", "sac-robot", "bc-robot", "bcq-robot")  # the paper's Table I rows
 CHOICES = {
     "cabinets.source": ("procedural", "partnet"),
     "cabinets.split": ("train", "val", "test", "all"),
@@ -256,15 +273,15 @@ CHOICES = {
     "rl.agent": ("floating_gripper", "mobile_panda"),
     "eval.agent": ("ee", "robot"),
     "eval.state": ("truth", "vision"),
-    "eval.controller": ("qp", "qp_uniform", "ik"),
-    "robot.track": ("commanded", "reached"),
-    "collect.controller": ("qp", "qp_uniform", "ik"),
+    "controller.kind": ("qp", "qp_uniform", "ik"),
+    "controller.track": ("commanded", "reached"),
     "il.algo": ("bc", "bcq"),
 }
 POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_envs", "sim.max_episode_steps",
             "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
             "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
-            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.workers", "eval.lookahead_k",
+            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.workers",
+            "controller.lookahead_k", "controller.omega1", "controller.omega2",
             "collect.episodes", "collect.episodes_per_shard", "collect.max_steps", "collect.workers",
             "vision.members", "vision.epochs", "vision.batch_size", "vision.lr", "vision.patience",
             "il.steps", "il.batch_size", "il.lr", "il.feature_dim", "il.gamma", "il.tau", "il.phi", "il.samples",
@@ -380,9 +397,11 @@ def validate(cfg: DictConfig) -> None:
         raise UserError("cabinets.source=partnet needs cabinets.root",
                         "pass cabinets.root=PATH (the folder holding dataset/<id>/mobility.urdf)")
     if cfg.rl.warmup_steps < 0 or cfg.rl.utd < 0:
-        raise UserError("bad value for 'rl.warmup_steps' or 'rl.utd': must be >= 0", "e.g. rl.warmup_steps=1000 rl.utd=0.5")
+        raise UserError("bad value for 'rl.warmup_steps' or 'rl.utd': must be >= 0",
+                        "e.g. rl.warmup_steps=1000 rl.utd=0.5")
     if not cfg.rl.hidden or min(cfg.rl.hidden) <= 0:
-        raise UserError(f"bad value for 'rl.hidden': {list(cfg.rl.hidden)}", "give layer widths, e.g. rl.hidden=[256,256]")
+        raise UserError(f"bad value for 'rl.hidden': {list(cfg.rl.hidden)}",
+                        "give layer widths, e.g. rl.hidden=[256,256]")
     for key in ("il.hidden", "il.width"):
         widths = list(OmegaConf.select(cfg, key))
         if not widths or min(widths) <= 0:
@@ -393,12 +412,18 @@ def validate(cfg: DictConfig) -> None:
     if cfg.vision.handle_points < 0:
         raise UserError(f"bad value for 'vision.handle_points': {cfg.vision.handle_points}",
                         "use a number of points for the handle ensemble's crop, or 0 for none")
+    if len(cfg.eval.handle_offset) not in (0, 3):
+        raise UserError(f"bad value for 'eval.handle_offset': {list(cfg.eval.handle_offset)}",
+                        "give [] (none) or 3 numbers in metres, world frame, e.g. eval.handle_offset=[0.02,0,0]")
+    if not cfg.eval.handle_noise >= 0:
+        raise UserError(f"bad value for 'eval.handle_noise': {cfg.eval.handle_noise}", "use a std >= 0 (m)")
     if cfg.eval.open_margin < 0:
         raise UserError(f"bad value for 'eval.open_margin': {cfg.eval.open_margin}",
                         "use a margin in metres >= 0 (0 = the travel estimate as it is)")
     for key, value in (("vision.train_points", cfg.vision.train_points), ("il.points", cfg.il.points)):
         if value < 0:
-            raise UserError(f"bad value for '{key}': {value}", "use a number of points per training cloud, or 0 for all")
+            raise UserError(f"bad value for '{key}': {value}",
+                            "use a number of points per training cloud, or 0 for all")
     if cfg.rl.gamma >= 1:
         raise UserError(f"bad value for 'rl.gamma': {cfg.rl.gamma}", "use a discount in (0, 1)")
     if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:
@@ -454,28 +479,10 @@ def to_dict(cfg: DictConfig) -> dict:
     return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
 
 
-# Keys added after artifacts had been written, each with the value that behaves as before the key existed. While
-# at that value they stay out of the run and step keys, so adding an option does not orphan earlier checkpoints,
-# collections and pipeline steps. A key that changes results at every value does not belong here.
-LATER_KEYS = {"rl.handle_offset_noise": 0.0, "rl.handle_jitter_noise": 0.0, "rl.execution_noise": 0.0,
-              "robot.reference_drive": [], "robot.track": "reached",
-              "rl.floating_drive": [1e3, 200.0]}  # the floating gripper's drive before the option (SOFT_DRIVE)
-
-
-def key_dict(cfg: DictConfig) -> dict:
-    """The configuration as run and step keys hash it: to_dict without LATER_KEYS at their neutral values."""
-    full = to_dict(cfg)
-    for dotted, neutral in LATER_KEYS.items():
-        section, key = dotted.split(".")
-        if key in full.get(section, {}) and full[section][key] == neutral:
-            del full[section][key]
-    return full
-
-
 def key_sections(cfg: DictConfig, sections, drop=()) -> dict:
-    """The named sections of key_dict(cfg), less the dotted keys in `drop` (settings that change nothing the key
+    """The named sections of the configuration, less the dotted keys in `drop` (settings that change nothing the key
     identifies: process counts, step budgets, options other stages read): what a run or step key hashes."""
-    full = key_dict(cfg)
+    full = to_dict(cfg)
     for dotted in drop:
         section, key = dotted.split(".")
         full.get(section, {}).pop(key, None)
@@ -487,8 +494,9 @@ def digest(obj, length: int = 12) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:length]
 
 
-def check_outputs_dir(cfg: DictConfig) -> None:
-    """outputs_dir is a writable folder, or one that can be made: else one line, before a stage starts."""
+def check_outputs_dir(cfg: DictConfig, need: int = 0, stage: str = "this stage") -> None:
+    """outputs_dir is a writable folder, or one that can be made, with `need` bytes free (the stage's estimate of
+    what it writes): else one line, before a stage starts."""
     path = outputs_dir(cfg)
     probe = path
     while not probe.exists() and probe != probe.parent:
@@ -499,6 +507,10 @@ def check_outputs_dir(cfg: DictConfig) -> None:
     if not os.access(probe, os.W_OK | os.X_OK):
         raise UserError(f"outputs_dir {path} is not writable ({probe} is read-only for this user)",
                         "set outputs_dir= to a folder you can write")
+    free = shutil.disk_usage(probe).free
+    if free < need:
+        raise UserError(f"outputs_dir {path} has {free / 1e6:.0f} MB free; {stage} writes about {need / 1e6:.0f} MB",
+                        "free space, or set outputs_dir= to a disk with room")
 
 
 def outputs_dir(cfg: DictConfig) -> Path:

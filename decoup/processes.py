@@ -38,3 +38,12 @@ def die_with_parent() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def env_worker() -> None:
+    """A TorchRL ParallelEnv worker: a stop sent to the whole process group (a scheduler's SIGTERM, Ctrl-C) is
+    the learner's to handle; it closes its workers through their pipes, where a worker killed by the signal
+    would make TorchRL raise at shutdown. A multiprocessing pool worker must keep SIGTERM: `Pool.terminate`
+    stops workers with it."""
+    die_with_parent()
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -23,8 +23,10 @@ URDF = """<?xml version="1.0" ?>
     <child link="link_0"/><parent link="base"/>
   </joint>
   <link name="link_1">
-    <visual name="drawer_front-2"><origin xyz="0 0 0"/><geometry><mesh filename="textured_objs/front.obj"/></geometry></visual>
-    <visual name="handle-3"><origin xyz="0 0 0"/><geometry><mesh filename="textured_objs/handle.obj"/></geometry></visual>
+    <visual name="drawer_front-2"><origin xyz="0 0 0"/><geometry><mesh filename="textured_objs/front.obj"/>\
+</geometry></visual>
+    <visual name="handle-3"><origin xyz="0 0 0"/><geometry><mesh filename="textured_objs/handle.obj"/>\
+</geometry></visual>
     <collision><origin xyz="0 0 0"/><geometry><mesh filename="textured_objs/front.obj"/></geometry></collision>
     <collision><origin xyz="0 0 0"/><geometry><mesh filename="textured_objs/handle.obj"/></geometry></collision>
   </link>

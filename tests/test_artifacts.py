@@ -9,7 +9,7 @@ import textwrap
 
 import pytest
 
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import ArtifactStore, write_manifest
 from decoup.errors import UserError
 
 
@@ -64,7 +64,7 @@ def test_sigkill_mid_write_leaves_no_resolvable_artifact(tmp_path):
     good = _write(store)
     script = textwrap.dedent(f"""
         import os, signal, sys
-        from decoup.artifacts import ArtifactStore
+        from decoup.artifacts import ArtifactStore, write_manifest
         with ArtifactStore({str(tmp_path)!r}).write("policy", schema_version=1, config={{}}) as w:
             (w.dir / "weights.bin").write_bytes(b"half written")
             print("writing", flush=True)
@@ -141,8 +141,24 @@ def test_a_manifest_must_list_every_file(tmp_path):
         store.resolve("policy", art.id)
     os.remove(art.path / "extra.bin")
     manifest = json.loads((art.path / "manifest.json").read_text()) | {"files": {}}
-    (art.path / "manifest.json").write_text(json.dumps(manifest))
+    write_manifest(art.path, manifest)  # even with its sidecar hash rewritten to match
     with pytest.raises(UserError, match="lists no files"):  # an empty list would switch hash checks off
+        store.resolve("policy", art.id)
+
+
+def test_an_edited_manifest_is_refused(tmp_path):
+    store = ArtifactStore(tmp_path)
+    art = _write(store)
+    manifest = json.loads((art.path / "manifest.json").read_text())
+    manifest["metrics"] = {"success_rate": 1.0}
+    (art.path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(UserError, match="changed after publishing"):
+        store.resolve("policy", art.id)
+    assert store.list("policy") == []
+    with pytest.raises(UserError, match=f"newest policy artifact .*{art.id}.*changed after publishing"):
+        store.resolve("policy")
+    os.remove(art.path / "manifest.sha256")
+    with pytest.raises(UserError, match="manifest.sha256 is missing"):
         store.resolve("policy", art.id)
 
 
@@ -151,7 +167,7 @@ def test_latest_refuses_when_the_newest_manifest_is_damaged(tmp_path):
     old = _write(store, run_id="20260101-000000-aaaaaa")
     new = _write(store, run_id="20260101-000001-bbbbbb")
     (new.path / "manifest.json").write_text("{half a manif")
-    with pytest.raises(UserError, match=f"newest policy artifact .*{new.id}.*unreadable.*{old.id}"):
+    with pytest.raises(UserError, match=f"newest policy artifact .*{new.id}.*unreadable.*older: {old.id}"):
         store.resolve("policy")
     assert store.resolve("policy", old.id).id == old.id  # named by id, the older one still resolves
 

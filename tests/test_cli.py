@@ -52,7 +52,7 @@ def test_default_preset_is_quick():
     (["robot.camera=3"], "robot.camera"),
     (["robot.camera.width=0"], "robot.camera.width"),
     (["sim.open_extent=1.5"], "sim.open_extent"),
-    (["robot.track=target"], "robot.track"),
+    (["controller.track=target"], "controller.track"),
     (["cabinets.source=partnet"], "cabinets.root"),
     (["notanoverride"], "notanoverride"),
     (["--bogus", "1"], "--bogus"),
@@ -100,36 +100,83 @@ def test_an_unusable_outputs_dir_is_one_line_before_any_work(tmp_path):
 
 
 def test_a_read_only_outputs_dir_is_one_line_before_any_work(tmp_path):
+    """A folder without write permission, or (as root, who writes anywhere) a read-only mount."""
+    import subprocess
+
     ro = tmp_path / "ro"
     ro.mkdir()
-    ro.chmod(0o500)
+    mounted = False
+    if os.geteuid() == 0:
+        mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(ro)],
+                                 capture_output=True).returncode == 0
+        if not mounted:
+            pytest.skip("running as root without permission to mount: a read-only folder is writable")
+    else:
+        ro.chmod(0o500)
     try:
-        if os.access(ro, os.W_OK):  # root writes anywhere: nothing to refuse
-            pytest.skip("running as root: a read-only folder is writable")
-        assert_user_error(run_main("eval", "preset=smoke", f"outputs_dir={ro}"), "not writable")
+        for stage in ("eval", "collect"):
+            assert_user_error(run_main(stage, "preset=smoke", f"outputs_dir={ro}"), "not writable")
     finally:
+        if mounted:
+            subprocess.run(["umount", str(ro)], check=True)
         ro.chmod(0o700)
 
 
+def test_a_disk_without_room_for_the_stage_is_one_line_before_any_work(tmp_path):
+    """Each stage estimates what it writes (a train-rl checkpoint holds every transition) and checks the disk."""
+    import shutil
+
+    free = shutil.disk_usage(tmp_path).free
+    steps = free // 1024 + 1  # two checkpoints of this many transitions: about twice the free space
+    assert_user_error(run_main("train-rl", "preset=smoke", f"rl.total_steps={steps}", f"outputs_dir={tmp_path}"),
+                      "MB free", "decoup train-rl writes about", "free space")
+    assert not any(tmp_path.iterdir())  # nothing written
+    assert_user_error(run_main("pipeline", "preset=smoke", f"rl.total_steps={steps}", f"outputs_dir={tmp_path}"),
+                      "decoup pipeline writes about")
+
+
+def test_check_says_whether_a_command_would_start_and_runs_nothing(tmp_path):
+    for command in (["oracle"], ["cabinets", "preview"], ["eval", "eval.policy=oracle"], ["train-rl"], ["pipeline"]):
+        proc = run_main(*command, "--check", "preset=smoke", f"outputs_dir={tmp_path}")
+        assert proc.returncode == 0 and "ready" in proc.stdout, (command, proc.stderr)
+    assert not any(tmp_path.iterdir())
+    assert_user_error(run_main("eval", "--check", "preset=smoke", f"outputs_dir={tmp_path}"), "no policy artifact")
+    assert_user_error(run_main("train-rl", "--check", "--split", "val", f"outputs_dir={tmp_path}"), "val cabinet")
+
+
 @pytest.mark.sim
-def test_sigterm_ends_a_run_with_one_line_and_no_traceback(tmp_path):
-    """A scheduler's SIGTERM, like Ctrl-C: exit 130, one line saying what was kept and how to continue."""
+@pytest.mark.parametrize("workers,group", [(1, False), (2, True)], ids=["the-process", "its-process-group"])
+def test_sigterm_ends_a_run_with_one_line_and_no_traceback(tmp_path, workers, group):
+    """A scheduler's SIGTERM, to the process or to its whole group (env workers included), like Ctrl-C: exit 130,
+    one line saying what was kept and how to continue, no worker left behind."""
     import signal
     import subprocess
     import time
 
     from tests.conftest import DECOUP, REPO
 
-    proc = subprocess.Popen([*DECOUP, "train-rl", "preset=smoke", "rl.total_steps=100000", "rl.workers=1",
+    proc = subprocess.Popen([*DECOUP, "train-rl", "preset=smoke", "rl.total_steps=100000", f"rl.workers={workers}",
                              f"outputs_dir={tmp_path}"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, start_new_session=group)
     ckpt = None
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None and ckpt is None:
         ckpt = next(tmp_path.glob("train-rl/.work/*/checkpoints/LATEST"), None)  # it is training
         time.sleep(0.5)
     assert ckpt is not None and proc.poll() is None
-    proc.send_signal(signal.SIGTERM)
+    if group:
+        os.killpg(proc.pid, signal.SIGTERM)
+    else:
+        proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "Traceback" not in err, err[-2000:]
     assert err.strip().splitlines()[-1].startswith("decoup: interrupted") and "resume=true" in err
+    if group:  # the group empties: no env worker (nor multiprocessing's resource tracker) outlives the run
+        for _ in range(60):
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.5)
+        else:
+            pytest.fail("processes of the run's group are still alive 30 s after it ended")

@@ -1,4 +1,4 @@
-"""Run and step keys: an option added later at its neutral value keeps earlier artifacts current."""
+"""Run and step keys: what changes a run changes its key; budgets, process counts and unread settings do not."""
 
 import pytest
 
@@ -10,33 +10,21 @@ from tests.conftest import assert_user_error, run_main
 
 def _train_step():
     return pipeline.Step("train-rl", "train_rl", "policy", pipeline.TRAIN, {"cabinets.split": "train"},
-                         unread=pipeline.SKILL_UNREAD)
+                         unread=pipeline.TRAIN_UNREAD)
 
 
-def test_later_keys_at_their_neutral_value_leave_the_keys_as_before_they_existed():
-    old = ["preset=quick", "rl.floating_drive=[1e3,200]", "robot.track=reached"]  # as before those options; now stiffer
-    cfg = config.load(old)
-    before = config.to_dict(cfg)
-    for dotted in config.LATER_KEYS:  # the configuration as it was before these options were added
-        section, key = dotted.split(".")
-        del before[section][key]
-    assert config.key_dict(cfg) == before
-    assert run_key(cfg) == run_key(config.load([*old, "rl.handle_offset_noise=0"]))
-
-
-def test_the_tracked_pose_is_part_of_sac_robots_run_key_only():
-    keys = lambda *o: (run_key(config.load(["robot.track=reached", *o])), run_key(config.load(list(o))))  # noqa: E731
+def test_the_controller_is_part_of_sac_robots_run_key_only():
+    keys = lambda *o: (run_key(config.load(["controller.track=reached", *o])), run_key(config.load(list(o))))  # noqa: E731
     skill, sac_robot = keys(), keys("rl.agent=mobile_panda")  # its demonstrations: the robot tracks the oracle
     assert skill[0] == skill[1] and sac_robot[0] != sac_robot[1]
     step = _train_step()
-    assert pipeline.step_key(config.load(["robot.track=reached"]), step) == pipeline.step_key(config.load([]), step)
+    assert pipeline.step_key(config.load(["controller.omega1=3"]), step) == pipeline.step_key(config.load([]), step)
 
 
-def test_later_keys_change_the_keys_once_they_change_behaviour():
+def test_a_changed_setting_changes_the_keys():
     plain, noisy = config.load(["preset=quick"]), config.load(["preset=quick", "rl.handle_offset_noise=0.01"])
     assert run_key(plain) != run_key(noisy)
     assert pipeline.step_key(plain, _train_step()) != pipeline.step_key(noisy, _train_step())
-    assert config.key_dict(noisy)["rl"]["handle_offset_noise"] == 0.01
 
 
 def test_budgets_and_process_counts_stay_out_of_the_run_keys_and_training_settings_do_not():
@@ -63,21 +51,6 @@ def test_budgets_and_process_counts_stay_out_of_the_run_keys_and_training_settin
     changed = [a != b for a, b in zip(keys("rl.lr=1e-4", "collect.noise=0.2", "il.lr=1e-4"), base)]
     assert changed == [True, True, True, True]
     assert train_il.run_key(config.load(["preset=quick"]), "other-dataset") != base[2]
-
-
-def test_the_old_floating_drive_and_tracked_pose_and_the_default_reference_drive_are_neutral():
-    from decoup.sim.floating_gripper import SOFT_DRIVE, TRAIN_DRIVE
-
-    # The drive before the option keeps earlier skills' run keys; the default since then is part of every new one.
-    assert tuple(config.LATER_KEYS["rl.floating_drive"]) == SOFT_DRIVE
-    assert "floating_drive" not in config.key_dict(config.load(["rl.floating_drive=[1e3,200]"]))["rl"]
-    assert tuple(config.load([]).rl.floating_drive) == TRAIN_DRIVE
-    assert config.key_dict(config.load([]))["rl"]["floating_drive"] == list(TRAIN_DRIVE)
-    assert config.LATER_KEYS["robot.reference_drive"] == list(config.load([]).robot.reference_drive) == []
-    assert config.key_dict(config.load(["robot.reference_drive=[1e4,2000]"]))["robot"]["reference_drive"] == [1e4, 2000]
-    # The robot tracked the pose the floating hand reached before robot.track; it tracks the commanded one since.
-    assert "track" not in config.key_dict(config.load(["robot.track=reached"]))["robot"]
-    assert config.key_dict(config.load([]))["robot"]["track"] == "commanded"
 
 
 @pytest.mark.parametrize("override", ["rl.gamma=nan", "rl.tau=inf", "rl.lr=inf", "rl.utd=nan", "eval.open_margin=nan",

@@ -55,7 +55,8 @@ def test_mirror_puts_the_floating_world_where_the_robot_is():
         pf, Rf = fu.hand_pose()
         pr, Rr = ru.hand_pose()
         assert torch.allclose(pf, pr, atol=1e-4) and torch.allclose(Rf, Rr, atol=1e-4)
-        hf, hr = fu.agent.hand, ru.agent.hand  # moving as it moves (PhysX's link velocities: at the same centre of mass)
+        # moving as it moves (PhysX's link velocities: at the same centre of mass)
+        hf, hr = fu.agent.hand, ru.agent.hand
         assert float(hr.angular_velocity.norm()) > 0.1
         assert torch.allclose(hf.linear_velocity, hr.linear_velocity, atol=2e-3)
         assert torch.allclose(hf.angular_velocity, hr.angular_velocity, atol=2e-3)
@@ -68,9 +69,7 @@ def test_mirror_puts_the_floating_world_where_the_robot_is():
 
 def test_the_world_the_robot_follows_has_the_skills_drive_unless_the_reference_drive_is_given():
     from decoup.sim.env import reference_drive
-    from decoup.sim.floating_gripper import TRAIN_DRIVE
-
-    assert reference_drive(config.load([])) == TRAIN_DRIVE  # the oracle's world: rl.floating_drive
+    assert reference_drive(config.load([])) == (1e4, 2000)  # the oracle's world: rl.floating_drive
     assert reference_drive(config.load(["rl.floating_drive=[3000,500]"])) == (3000, 500)
     assert reference_drive(config.load([]), (3000.0, 500.0)) == (3000, 500)  # a skill's own
     assert reference_drive(config.load(["robot.reference_drive=[5000,1000]"]), (3000.0, 500.0)) == (5000, 1000)
@@ -115,7 +114,8 @@ def test_parallel_eval_repeats_the_serial_one_and_records(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     serial, parallel = ArtifactStore(tmp_path).list("results")
     keep = ("episode", "seed", "cabinet", "drawer", "success", "length", "ret")
-    rows = lambda a: [{k: e[k] for k in keep} for e in map(json.loads, a.file("episodes.jsonl").read_text().splitlines())]  # noqa: E731
+    rows = lambda a: [{k: e[k] for k in keep}  # noqa: E731
+                      for e in map(json.loads, a.file("episodes.jsonl").read_text().splitlines())]
     assert rows(serial) == rows(parallel)  # seeded episodes: the worker count changes nothing
     files = sorted(p.name for p in (parallel.path / "recordings").iterdir())
     assert files == ["ee-s-seed0-ep0000.mcap", "ee-s-seed0-ep0000.rrd"]
@@ -124,27 +124,53 @@ def test_parallel_eval_repeats_the_serial_one_and_records(tmp_path):
 
 @pytest.mark.sim
 def test_locked_joint_never_moves_in_the_robot_episode():
-    from decoup.control.sync import OracleDriver, RobotTracker
-    from decoup.sim.env import make_env
-    from decoup.sim.oracle import Oracle
+    from decoup.rollout import Hook, Rollout
+    from decoup.sim import catalog
 
-    cfg = config.load(["preset=smoke"])
-    fe, re = make_env(cfg), make_env(cfg, agent="mobile_panda")
+    cfg = config.load(["preset=smoke", "controller.kind=qp_uniform", "robot.locked_joints=[right_panda_joint4]"])
+    qs = []
+
+    class Joint(Hook):
+        def after_step(self, rollout, t, out):
+            qs.append(float(rollout.acting.agent.robot.get_qpos()[0, 7]))
+
+    rollout = Rollout(cfg, catalog.select(cfg.cabinets), None, "robot")
     try:
-        tracker = RobotTracker(fe, re, OracleDriver(Oracle(fe)), controller="qp_uniform", locked=[4 + 3])
-        tracker.reset(seed=1, options=dict(reconfigure=True))
-        q0 = float(re.unwrapped.agent.robot.get_qpos()[0, 7])
-        for _ in range(40):
-            tracker.step()
-        assert abs(float(re.unwrapped.agent.robot.get_qpos()[0, 7]) - q0) < 2e-3
+        rollout.reset(1, dict(reconfigure=True))  # the episode's start: the same seed resets it the same way
+        q0 = float(rollout.acting.agent.robot.get_qpos()[0, 7])
+        rollout.episode(1, dict(reconfigure=True), max_steps=40, hooks=[Joint()])
+        assert len(qs) == 40 and max(abs(q - q0) for q in qs) < 2e-3
     finally:
-        fe.close()
-        re.close()
+        rollout.close()
 
 
 def test_eval_errors(tmp_path):
     assert_user_error(run_main("eval", "preset=smoke", f"outputs_dir={tmp_path}"), "decoup train-rl")
     assert_user_error(run_main("eval", "agent=arm", f"outputs_dir={tmp_path}"), "eval.agent")
-    assert_user_error(run_main("eval", "controller=mpc"), "eval.controller")
+    assert_user_error(run_main("eval", "controller=mpc"), "controller.kind")
     assert_user_error(run_main("eval", "robot.locked_joints=[elbow]"), "robot.locked_joints")
     assert_user_error(run_main("eval", "eval.open_margin=-0.1"), "eval.open_margin")
+
+
+def test_the_handle_ablation_moves_only_the_handle_position_and_repeats_per_seed():
+    from decoup.control.sync import HandlePerturbation
+    from decoup.sim.state import LAYOUT
+
+    class Echo:  # a driver that returns the state it was given
+        def act(self, env, obs):
+            return obs
+
+    state = torch.zeros(1, LAYOUT.dim)
+    hp = LAYOUT.slices["handle_pose"]
+    moved = HandlePerturbation(Echo(), [0.02, 0.0, -0.01], 0.0).act(None, state)
+    assert moved[0, hp.start:hp.start + 3].tolist() == pytest.approx([0.02, 0.0, -0.01])
+    assert float(moved.abs().sum()) == pytest.approx(0.03)  # nothing else changed
+    noisy = HandlePerturbation(Echo(), [], 0.01)
+    noisy.reseed(7)
+    a = noisy.act(None, state)
+    noisy.reseed(7)
+    assert torch.equal(noisy.act(None, state), a) and float(a[0, hp.start:hp.start + 3].abs().sum()) > 0
+    assert_user_error(run_main("eval", "eval.handle_offset=[0.02,0]"), "eval.handle_offset")
+    assert_user_error(run_main("eval", "--check", "eval.handle_noise=0.01", "eval.state=vision"), "eval.handle_noise")
+    assert_user_error(run_main("eval", "--check", "eval.handle_offset=[0.02,0,0]", "eval.policy=oracle"),
+                      "the oracle reads the simulator")

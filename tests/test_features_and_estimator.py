@@ -53,7 +53,8 @@ def test_estimator_replaces_only_the_object_part_and_runs_static_once_per_episod
         assert torch.equal(out[:, sl[f]], state[:, sl[f]])  # proprioception stays true
     # One error record per observed step, against the true state of the step's first call (not the look-ahead's).
     (handle, opening, travel), = est.errors
-    assert handle == pytest.approx(float((est.last["handle_pose"][0, :3] - state[0, sl["handle_pose"]][:3]).norm()) * 100)
+    assert handle == pytest.approx(float((est.last["handle_pose"][0, :3] -
+                                          state[0, sl["handle_pose"]][:3]).norm()) * 100)
     assert opening == pytest.approx(float((est.last["opening"] - state[:, sl["opening"]]).abs().sum()) * 100)
     assert travel == pytest.approx(float((est.last["travel"] - state[:, sl["travel"]]).sum()) * 100)
     est.substitute(torch.randn(1, LAYOUT.dim))

@@ -37,14 +37,15 @@ def test_fixture_loads_with_its_handle_as_target(root):
 
 @pytest.mark.sim
 def test_fixture_cabinet_opens_with_the_oracle(root):
-    from decoup.sim.env import make_env
-    from decoup.sim.oracle import Oracle, run_episode
+    from decoup.rollout import Rollout
+    from decoup.sim import catalog
 
-    env = make_env(_cfg(root, f"cabinets.ids=[{IDS[0]}]"))
+    cfg = _cfg(root, f"cabinets.ids=[{IDS[0]}]")
+    rollout = Rollout(cfg, catalog.select(cfg.cabinets), None, "ee")
     try:
-        assert run_episode(env, Oracle(env), seed=0)["success"]
+        assert rollout.episode(0, {})[0]["success"]
     finally:
-        env.close()
+        rollout.close()
 
 
 def test_missing_root_id_folder_and_unknown_id_are_one_line_errors(root, tmp_path):

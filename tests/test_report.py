@@ -26,7 +26,8 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
     cfg["seed"] = eval_seed
     cfg["cabinets"].update(split=split, train_size=train_size, split_id=split_id)
     cfg["eval"].update(seeds=seeds, controller=controller or "qp")
-    cfg["robot"].update(locked_joints=list(locked), track=track)
+    cfg["robot"].update(locked_joints=list(locked))
+    cfg["controller"].update(track=track)
     info = dict(variant=variant, controller=controller, split=split, train_size=train_size, split_id=split_id,
                 skill=skill, locked_joints=list(locked),
                 aggregated=dict(episodes=episodes * len(seeds), seeds=seeds, success_rate=sr, success_ci95=sci,
@@ -42,8 +43,8 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
         if traces:
             rng = np.random.default_rng(len(variant))
             n = 40
-            np.savez(w.dir / "traces.npz", qdot=rng.normal(0, 1, (n, 11)), ee_pos=np.cumsum(rng.normal(0, 0.01, (n, 3)), 0),
-                     episode=np.repeat([0, 1], n // 2))
+            np.savez(w.dir / "traces.npz", qdot=rng.normal(0, 1, (n, 11)),
+                     ee_pos=np.cumsum(rng.normal(0, 0.01, (n, 3)), 0), episode=np.repeat([0, 1], n // 2))
     return w.run_id
 
 
@@ -52,7 +53,8 @@ def _policy(store, agent, success=(0.5,), run_id=None, seed=0, train_size=15, sp
     cfg.update(seed=seed, preset_name=preset)
     cfg["cabinets"].update(split="train", train_size=train_size, split_id=split_id)
     with store.write("policy", schema_version=1, config=cfg, run_id=run_id) as w:
-        rows = ["env_steps,eval_success,eval_return"] + [f"{1000 * (i + 1)},{s},{-50 + 10 * s}" for i, s in enumerate(success)]
+        rows = ["env_steps,eval_success,eval_return"] + [f"{1000 * (i + 1)},{s},{-50 + 10 * s}"
+                                                         for i, s in enumerate(success)]
         (w.dir / "metrics.csv").write_text("\n".join(rows) + "\n")
         w.extra.update(agent=agent)
     return w.run_id
@@ -167,8 +169,9 @@ def test_an_evaluation_setting_off_its_default_is_an_experiment_not_a_table_cell
     _, text = _run(s)
     assert "| robot-s | quick | — | 0.50 [" in _section(text, "Table I")  # the newer reached run stays out
     experiments = _section(text, "Evaluation settings off their defaults")
-    assert "| robot-s | val | defaults | 0.90 [" in experiments and "| robot-s | val | robot.track=reached | 0.20 [" \
-        in experiments and "| robot-s | test | robot.track=reached | 0.10 [" in experiments
+    assert "| robot-s | val | defaults | 0.90 [" in experiments \
+        and "| robot-s | val | controller.track=reached | 0.20 [" in experiments \
+        and "| robot-s | test | controller.track=reached | 0.10 [" in experiments
     assert "0.20" not in _section(text, "Controllers")
 
 
@@ -198,7 +201,8 @@ def test_missing_inputs_name_their_commands(tmp_path):
 
 
 def test_empty_store_is_one_line_exit_2(tmp_path):
-    assert_user_error(run_cli("report", f"outputs_dir={tmp_path}"), "no results artifacts under", "run decoup eval first")
+    assert_user_error(run_cli("report", f"outputs_dir={tmp_path}"), "no results artifacts under",
+                      "run decoup eval first")
 
 
 def test_training_seeds_are_pooled_with_a_ci(tmp_path):

@@ -9,7 +9,6 @@ from decoup import config
 from decoup.sim import floating_gripper as fg
 from decoup.sim import mobile_panda as mp
 from decoup.sim.env import make_env
-from decoup.sim.oracle import Oracle, run_episode
 from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
 
 pytestmark = pytest.mark.sim
@@ -90,10 +89,16 @@ def test_seeded_resets_repeat(gripper_env):
     assert torch.equal(a, c) and not torch.equal(a, b)
 
 
-def test_oracle_reward_rises_stage_by_stage(gripper_env):
-    from decoup.stages.oracle import stage_rewards_rise
+def test_oracle_reward_rises_stage_by_stage(cfg):
+    from decoup.rollout import Rollout
+    from decoup.sim import catalog
+    from decoup.stages.oracle import StageTrace, stage_rewards_rise
 
-    res = run_episode(gripper_env, Oracle(gripper_env), seed=0)
+    rollout = Rollout(cfg, catalog.select(cfg.cabinets), None, "ee")
+    try:
+        res, _ = rollout.episode(0, {}, hooks=[StageTrace()])
+    finally:
+        rollout.close()
     assert res["success"] and res["length"] < 200
     assert set(res["stages"]) == {0, 1, 2, 3}
     assert np.all(np.diff(res["stages"]) >= -1)  # never falls back from open to reaching

@@ -1,13 +1,12 @@
 """Honest measurement: training stages refuse val and test cabinets, eval refuses cabinets its models trained on,
 reset seeds never meet across purposes, and preset=paper is the paper's recipe. All fail before any simulation."""
 
-import json
 
 import pytest
 from omegaconf import OmegaConf
 
 from decoup import config, seeds
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import ArtifactStore, write_manifest
 from decoup.errors import UserError
 from decoup.sim import catalog
 from decoup.stages import collect
@@ -18,7 +17,8 @@ SPLIT = catalog.load_catalog("default").splits
 
 
 def _dataset(store, split: str) -> str:
-    """A dataset artifact's manifest as `decoup collect --split <split>` writes it (no shards: the check comes first)."""
+    """A dataset artifact's manifest as `decoup collect --split <split>` writes it
+    (no shards: the check comes first)."""
     cfg = config.load(["preset=smoke", f"cabinets.split={split}"])
     with store.write(collect.KIND, schema_version=collect.SCHEMA_VERSION, config=config.to_dict(cfg)) as w:
         w.extra.update(split=split, cabinets=[s.id for s in catalog.select(cfg.cabinets)])
@@ -68,7 +68,7 @@ def test_a_policy_is_never_tested_on_its_own_training_cabinets(tmp_path):
     art = store.resolve("policy", unrecorded, verify=False)
     manifest = art.manifest | {}
     del manifest["trained_on"]
-    (art.path / "manifest.json").write_text(json.dumps(manifest))
+    write_manifest(art.path, manifest)
     with pytest.raises(UserError, match="does not record the cabinets"):
         check_unseen(config.load(["preset=smoke", "cabinets.split=test"]), store, {"policy": unrecorded})
 

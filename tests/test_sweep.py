@@ -17,7 +17,8 @@ def test_two_job_sweep_writes_artifacts_the_report_gathers(tmp_path):
     assert sorted(a.manifest["config"]["cabinets"]["train_size"] for a in store.list("results")) == [5, 10]
     assert len(store.list("report")) == 1  # written once, after both jobs
     md = store.resolve("report").file("report.md").read_text()
-    assert "| variant | 5 cabinets | 10 cabinets |" in md and (store.resolve("report").path / "train_size.png").is_file()
+    assert "| variant | 5 cabinets | 10 cabinets |" in md \
+        and (store.resolve("report").path / "train_size.png").is_file()
     assert len(list((tmp_path / "sweeps").glob("*/job-*"))) == 2
 
 

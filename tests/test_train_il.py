@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from decoup import config
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import ArtifactStore, write_manifest
 from decoup.il import policy as il_policy
 from decoup.sim.state import ROBOT_LAYOUT
 from decoup.stages import train_il
@@ -87,7 +87,7 @@ def test_a_dataset_without_actions_and_other_misuse_are_refused(demos, tmp_path)
     m = json.loads((plain / "manifest.json").read_text())
     for key in ("demos", "robot_state_layout"):
         m.pop(key)
-    (plain / "manifest.json").write_text(json.dumps(m | {"id": "plain"}))
+    write_manifest(plain, m | {"id": "plain"})
     assert_user_error(run_main("train-il", "preset=smoke", "il.dataset=plain", f"outputs_dir={tmp_path}"),
                       "no actions", "--demos true")
     assert_user_error(run_main("eval", "preset=smoke", "--agent", "ee", "eval.il_policy=latest",

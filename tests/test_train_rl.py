@@ -2,7 +2,6 @@
 repeatability, bad options."""
 
 import csv
-import json
 import os
 import signal
 import subprocess
@@ -15,7 +14,6 @@ import torch
 from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.rl import policy as policy_mod
-from decoup.sim.floating_gripper import SOFT_DRIVE
 from decoup.sim.state import LAYOUT
 from decoup.stages.train_rl import checkpoint_dir, updates_due
 from tests.conftest import REPO, assert_user_error, run_cli, run_main
@@ -60,14 +58,12 @@ def test_smoke_trains_and_writes_a_loadable_policy_whose_worlds_keep_its_drive(t
                                    f"outputs_dir={tmp_path}"]), tmp_path)
     try:
         for _ in range(2):
-            assert _virtual_joint_drive(stiff.float_env) == (5000.0, 1000.0)
-            assert _virtual_joint_drive(ee.float_env) == _virtual_joint_drive(robot.float_env) == pol.drive
+            assert _virtual_joint_drive(stiff.rollout.float_env) == (5000.0, 1000.0)
+            assert _virtual_joint_drive(ee.rollout.float_env) == _virtual_joint_drive(robot.rollout.float_env) \
+                == pol.drive
     finally:
         for ev in (ee, robot, stiff):
             ev.close()
-    m["config"]["rl"].pop("floating_drive")  # a skill trained before the option: the soft drive it had
-    (art.path / "manifest.json").write_text(json.dumps(m))
-    assert policy_mod.load(store, art.id).drive == SOFT_DRIVE
 
 
 def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):

@@ -5,10 +5,10 @@ import json
 import pytest
 import torch
 
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import ArtifactStore, write_manifest
 from decoup.errors import UserError
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
-from decoup.stages import train_vision
+from decoup.vision import artifact as vision_artifact
 from tests.conftest import assert_user_error, run_cli, run_main
 
 pytestmark = pytest.mark.sim
@@ -29,10 +29,10 @@ def test_smoke_vision_artifact_predicts_the_declared_layout(tmp_path):
     assert len(metrics["members"]) == 2 and "handle_pos_err_cm_median" in metrics["ensemble"]
     assert "handle_pos_err_cm_median" in metrics["dynamic_ensemble_alone"]
     sizes = dict(LAYOUT.fields)
-    ens = train_vision.load(store)
+    ens = vision_artifact.load(store)
     assert ens["handle"].crop == 128 and ens["dynamic"].points == 600 and ens["handle"].points == 0
     assert art.manifest["open_axis"] == pytest.approx([-1.0, 0.0, 0.0], abs=1e-4)  # procedural drawers open along -x
-    assert train_vision.estimator(store).open_axis.tolist() == pytest.approx([-1.0, 0.0, 0.0], abs=1e-4)
+    assert vision_artifact.estimator(store).open_axis.tolist() == pytest.approx([-1.0, 0.0, 0.0], abs=1e-4)
     pts = torch.rand(3, 1200, 9)
     mean, spread, members = ens["dynamic"].predict(pts)
     assert mean.shape == (3, sum(sizes[f] for f in DYNAMIC)) and members.shape[0] == 2
@@ -42,6 +42,6 @@ def test_smoke_vision_artifact_predicts_the_declared_layout(tmp_path):
     # An artifact that predicts another layout is refused with one line.
     m = json.loads((art.path / "manifest.json").read_text())
     m["state_layout"] = "decoup-state-v0"
-    (art.path / "manifest.json").write_text(json.dumps(m))
+    write_manifest(art.path, m)
     with pytest.raises(UserError, match="state_layout"):
-        train_vision.load(store)
+        vision_artifact.load(store)

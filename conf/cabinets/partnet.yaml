@@ -2,7 +2,3 @@
 # root must hold dataset/<id>/mobility*.urdf; the 25 ids come from ManiSkill's info_cabinet_drawer_train.json.
 source: partnet
 root: null
-split: train
-split_id: 0
-train_size: 15
-ids: []

@@ -23,7 +23,6 @@ collect:
   episodes: 2
   episodes_per_shard: 1
   max_steps: 6
-  controller: qp_uniform
 vision:
   members: 2
   epochs: 2

@@ -2,6 +2,3 @@
 backend: physx_cuda
 render_backend: gpu
 num_envs: 256
-max_episode_steps: 200
-reward_mode: normalized_dense
-open_extent: 0.9

@@ -47,11 +47,16 @@ COMMON_FLAGS: list[Flag] = [
 ]
 
 
-def _add_command(sub, name: str, help: str, description: str, flags: list[Flag], run: Callable) -> argparse.ArgumentParser:
+def _add_command(sub, name: str, help: str, description: str, flags: list[Flag],
+                 run: Callable) -> argparse.ArgumentParser:
     p = sub.add_parser(name, help=help, description=description, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     for flag, key, text in flags:
         p.add_argument(flag, dest=f"flag:{key}", metavar="VALUE", help=f"{text} (= {key}=VALUE)")
+    if getattr(run, "stage", None):
+        p.add_argument("--check", action="store_true",
+                       help="check the configuration, the input artifacts and outputs_dir (room included), then "
+                            "exit without running: 0 when the command would start, 2 with the reason")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="hydra overrides")
     p.set_defaults(run=run, flags=flags)
     return p
@@ -87,9 +92,18 @@ def stage(name: str) -> Callable:
         from decoup import config
 
         cfg = _load(args)
-        config.check_outputs_dir(cfg)  # before any work: a bad folder would surface only when publishing
-        return importlib.import_module(f"decoup.stages.{name}").run(cfg)
+        module = importlib.import_module(f"decoup.stages.{name}")
+        # Before any work: a bad folder or a full disk would surface only when checkpointing or publishing.
+        need = module.disk_needed(cfg) if hasattr(module, "disk_needed") else 0
+        config.check_outputs_dir(cfg, need, f"decoup {args.command}")
+        if args.check:
+            module.check(cfg)
+            command = " ".join(filter(None, (args.command, getattr(args, "subcommand", None))))
+            print(f"decoup {command}: ready (configuration, inputs and outputs_dir checked; nothing was run)")
+            return 0
+        return module.run(cfg)
 
+    run.stage = name
     return run
 
 def cmd_sweep(args):
@@ -139,7 +153,7 @@ EVAL_FLAGS: list[Flag] = [
     ("--record", "eval.record", "record the first N episodes as rerun .rrd + MCAP"),
     ("--policy", "eval.policy", "policy artifact: run id, path, latest; or oracle"),
     ("--il-policy", "eval.il_policy", "il-policy artifact (BC-robot / BCQ-robot): run id, path, latest"),
-    ("--controller", "eval.controller", "qp (the paper) | qp_uniform | ik"),
+    ("--controller", "controller.kind", "qp (the paper) | qp_uniform | ik"),
     ("--episodes", "eval.episodes", "episodes per seed"),
 ]
 
@@ -191,7 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
                  COMMON_FLAGS + CABINET_FLAGS, cmd_config_show)
 
     cab = sub.add_parser("cabinets", help="list or preview the cabinet catalog",
-                         description="The cabinet catalog: 37 procedural cabinets by default (15 train, 12 val for tuning, 10 test for reporting).")
+                         description="The cabinet catalog: 37 procedural cabinets by default (15 train, 12 val for "
+                                     "tuning, 10 test for reporting).")
     cab_sub = cab.add_subparsers(dest="subcommand", metavar="<subcommand>", parser_class=OneLineParser, required=True)
     _add_command(cab_sub, "list", "list cabinets of the selected split with their drawers and handles",
                  "List the cabinets of the selected split: id, size, drawers, handle families.",
@@ -216,7 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
                  "cabinets of the split. With --agent robot the mobile Panda tracks the floating gripper through "
                  "the whole-body QP (--controller); with --state vision the policy's object state comes from the "
                  "PointNet ensembles (ee-v, robot-v). Per-episode records, aggregates with 95% confidence intervals "
-                 "across seeds, joint-velocity traces and --record recordings go to a 'results' artifact.", COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, stage("evaluate"))
+                 "across seeds, joint-velocity traces and --record recordings go to a 'results' artifact.",
+                 COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, stage("evaluate"))
     _add_command(sub, "collect", "record point-cloud / object-state frames of the robot following the skill (MCAP)",
                  "The mobile Panda follows the floating gripper (the skill plus collect.noise exploration noise) on "
                  "cabinets of the split from randomized start poses. Each step pairs the fused 1200-point cloud "
@@ -227,7 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
                  "Two ensembles of PointNets on a 'dataset' artifact: static object state (cabinet pose, fully-open "
                  "poses, travel) and dynamic state (link and handle poses, opening). Validation split by episode, "
                  "early stopping; handle position / opening / orientation errors per member and for the ensemble "
-                 "mean, and the ensemble spread; a 'vision' artifact.", COMMON_FLAGS + VISION_FLAGS, stage("train_vision"))
+                 "mean, and the ensemble spread; a 'vision' artifact.",
+                 COMMON_FLAGS + VISION_FLAGS, stage("train_vision"))
     _add_command(sub, "train-il", "train BC-robot or BCQ-robot on demonstrations (point cloud -> robot action)",
                  "The paper's baselines that control the whole robot from point clouds: a PointNet over the 1200-point "
                  "cloud plus the robot's joint positions and velocities, trained on a demonstration dataset "
@@ -236,7 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
                  "il.checkpoint_every steps (resume=true continues); an 'il-policy' artifact with weights, "
                  "metrics.csv and loss_curve.png; evaluate it with decoup eval eval.il_policy=latest.",
                  COMMON_FLAGS + IL_FLAGS, stage("train_il"))
-    _add_command(sub, "report", "gather results and policies into a Markdown report with the paper's tables and figures",
+    _add_command(sub, "report",
+                 "gather results and policies into a Markdown report with the paper's tables and figures",
                  "Collect the newest 'results' artifact of each configuration and the newest policy of each agent "
                  "into report.md: Table I (beside the paper's numbers), learning curves (Fig. 4), training-set size "
                  "(Fig. 5), random splits (Table II), controller and locked-joint ablations, joint velocities "
@@ -268,6 +286,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# What an interrupted command keeps, and how to go on.
+RESUMABLE = "finished artifacts, checkpoints and shards are kept: the same command with resume=true continues"
+INTERRUPTED = {"train-rl": RESUMABLE, "collect": RESUMABLE, "train-il": RESUMABLE, "pipeline": RESUMABLE,
+               "sweep": RESUMABLE, None: "nothing of this run was published (earlier artifacts are untouched): run "
+                                        "the same command again"}
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -295,15 +320,14 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"decoup: error: {exc}\n")
         code = exc.exit_code
     except KeyboardInterrupt:
-        sys.stderr.write("decoup: interrupted; finished artifacts, checkpoints and shards are kept: the same command "
-                         "with resume=true continues\n")
+        sys.stderr.write(f"decoup: interrupted; {INTERRUPTED.get(args.command, INTERRUPTED[None])}\n")
         code = 130
     except OSError as exc:
         if exc.errno not in DISK_ERRORS:
             raise
         where = f" writing {exc.filename}" if exc.filename else ""
-        sys.stderr.write(f"decoup: error: {exc.strerror}{where}; free space or point outputs_dir= elsewhere, then rerun "
-                         "with resume=true (finished shards and checkpoints are kept)\n")
+        sys.stderr.write(f"decoup: error: {exc.strerror}{where}; free space or point outputs_dir= elsewhere, "
+                         "then rerun with resume=true (finished shards and checkpoints are kept)\n")
         code = 2
     sys.exit(code)
 

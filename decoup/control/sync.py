@@ -23,7 +23,6 @@ free space the two poses are the same (BENCHMARKS.md, "Defaults checked on val")
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,8 +31,8 @@ from scipy.spatial.transform import Rotation
 
 from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import N_BASE, WholeBodyController, base_motion_share
-from decoup.sim.episode import EpisodeTally
 from decoup.sim.floating_gripper import DecoupFloatingGripper as FG
+from decoup.sim.joints import N_BASE_ARM
 from decoup.sim.mobile_panda import VEL_CAP_MARGIN
 
 
@@ -73,6 +72,59 @@ class OracleDriver:
 
     def set_state(self, state) -> None:
         self.oracle.phase, self.oracle.timer = state[0].clone(), state[1].clone()
+
+
+class _SeededWrapper:
+    """A driver around another with a noise generator of its own, seeded per episode (`reseed`); the generator is
+    part of the look-ahead state, so the look-ahead sees the noise the step will get."""
+
+    def __init__(self, driver):
+        self.driver, self.gen = driver, torch.Generator()
+
+    def reseed(self, seed: int) -> None:
+        self.gen.manual_seed(seed)
+
+    def reset(self):
+        self.driver.reset()
+
+    def get_state(self):
+        return self.driver.get_state(), self.gen.get_state()
+
+    def set_state(self, state):
+        self.driver.set_state(state[0])
+        self.gen.set_state(state[1])
+
+
+class NoisyDriver(_SeededWrapper):
+    """Gaussian noise on a skill's normalized actions (collect's exploration)."""
+
+    def __init__(self, driver, std: float):
+        super().__init__(driver)
+        self.std = std
+
+    def act(self, env, obs):
+        a = self.driver.act(env, obs)
+        return (a + self.std * torch.randn(a.shape, generator=self.gen)).clamp(-1, 1)
+
+
+class HandlePerturbation(_SeededWrapper):
+    """The skill given the true state with its handle position moved: a constant offset (m, world frame) plus fresh
+    Gaussian noise per step and axis (`eval.handle_offset`, `eval.handle_noise`)."""
+
+    def __init__(self, driver, offset, noise: float):
+        from decoup.sim.state import LAYOUT
+
+        super().__init__(driver)
+        self.noise = noise
+        self.offset = torch.as_tensor(list(offset) or [0.0, 0.0, 0.0], dtype=torch.float32)
+        start = LAYOUT.slices["handle_pose"].start
+        self.position = slice(start, start + 3)
+
+    def act(self, env, obs):
+        state = (obs["extra"]["state"] if isinstance(obs, dict) else obs).clone()
+        moved = self.offset + self.noise * torch.randn(state.shape[0], 3, generator=self.gen)
+        state[:, self.position] += moved.to(state.dtype)
+        return self.driver.act(env, state)
 
 
 class VisionDriver:
@@ -168,7 +220,6 @@ class RobotTracker:
         self.fe.reset(seed=seed, options=options)
         self.driver.reset()
         self.log = StepLog()
-        self.trace = dict(qdot=[], ee_pos=[])
         self._observe(obs_r)
         return obs_r, info
 
@@ -197,7 +248,7 @@ class RobotTracker:
         re, fe = self.re, self.fe
         mirror(fe, re)
         q6 = fe.agent.robot.get_qpos()[0, :6].numpy().astype(float)  # the floating hand where the robot's is
-        q = re.agent.robot.get_qpos()[0, :11].numpy().astype(float)
+        q = re.agent.robot.get_qpos()[0, :N_BASE_ARM].numpy().astype(float)
         z = self.look_ahead(q) if self.kind == "qp" else None
         action_f = self.driver.act(fe, self._float_obs())
         fe.step(action_f)
@@ -208,6 +259,7 @@ class RobotTracker:
         w = Rotation.from_matrix(R_t @ T_ee[:3, :3].T).as_rotvec() / self.dt
         J = self.kin.jacobian()
         res = self.ctrl.solve(J, np.r_[v, w], z, q)
+        self.last_problem = (J, np.r_[v, w], z, q)  # what the controller solved this step (benchmarks/qp.py)
         action = torch.cat([torch.as_tensor(res.qdot / np.maximum(self.limit, 1e-9), dtype=torch.float32).clamp(-1, 1),
                             action_f[0, -2:].float()])[None]
         self.last_action = action  # the robot's 13-D normalized action: what demonstrations record
@@ -215,9 +267,7 @@ class RobotTracker:
         # Metrics of this step.
         p_r, R_r = (x[0].numpy().astype(float) for x in re.hand_pose())
         pe, rerr = pose_error(p_h, R_h, p_r, R_r)  # against the pose the floating hand reached: its motion
-        qd = re.agent.robot.get_qvel()[0, :11].numpy()
-        self.trace["qdot"].append(qd.astype(np.float32))
-        self.trace["ee_pos"].append(p_r.astype(np.float32))
+        qd = re.agent.robot.get_qvel()[0, :N_BASE_ARM].numpy()
         self._observe(out[0])
         log = self.log
         log.pos_err_cm.append(pe)
@@ -232,18 +282,3 @@ class RobotTracker:
         if z is not None:
             log.z.append(z)
         return out
-
-    def run_episode(self, seed: int, options: dict, max_steps: int = 200, on_step=None) -> dict:
-        """One episode; on_step(t, step output) after each step (recordings)."""
-        t0 = time.perf_counter()
-        self.reset(seed, options)
-        tally = EpisodeTally()
-        for t in range(max_steps):
-            out = self.step()
-            _, r, term, trunc, info = out
-            if on_step is not None:
-                on_step(t, out)
-            tally.add(r, info)
-            if bool(term[0]) or bool(trunc[0]):
-                break
-        return dict(**tally.record(), wall_s=time.perf_counter() - t0, **self.log.summary())

@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import IL_POLICY, ArtifactStore
 from decoup.il.bcq import BCQ
 from decoup.il.models import OBSERVATION, BCPolicy, observe, to_world_action
 from decoup.sim.pointcloud import N_POINTS
@@ -14,7 +14,7 @@ from decoup.sim.state import ROBOT_LAYOUT
 from decoup.vision.estimator import cloud_tensor
 from decoup.vision.pointnet import strided
 
-KIND = "il-policy"
+KIND = IL_POLICY
 SCHEMA_VERSION = 2  # 2: egocentric, anchored observations and base-frame base actions (decoup/il/models.py)
 FILE = "il_policy.pt"
 BCQ_KEYS = ("gamma", "tau", "phi", "lmbda", "samples")

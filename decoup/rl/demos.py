@@ -15,7 +15,8 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
-from decoup.sim.oracle import Oracle
+from decoup.rollout import Hook
+from decoup.sim.opener import Oracle
 
 # What SACLoss reads; both buffers' samples are cut to these so they can be concatenated.
 LOSS_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
@@ -51,33 +52,38 @@ def record(env, episodes: int, seed: int, max_steps: int, on_episode=None) -> Te
 @torch.no_grad()
 def record_robot(env, cabinets, episodes: int, seed: int, max_steps: int, on_episode=None) -> TensorDict:
     """As `record`, for the mobile Panda (`env` a DrawerEnv of agent mobile_panda): the robot's transitions while it
-    tracks the oracle through the QP (k = 10, w1 = 20, w2 = 0.1), with the env's reward shift and handle noise."""
-    from decoup.control.sync import OracleDriver, RobotTracker
-    from decoup.sim.env import make_env, reference_drive
+    tracks the oracle (`decoup.rollout`, moved as the `controller` section says), with the env's reward shift and
+    handle noise."""
+    from decoup.rollout import Rollout
 
-    float_env = make_env(env.cfg, cabinets=cabinets, num_envs=1,  # the tracker drives single envs
-                         floating_drive=reference_drive(env.cfg))
+    rollout = Rollout(env.cfg, cabinets, None, "robot", robot_env=env.gym_env)  # the tracker drives single envs
     try:
-        tracker = RobotTracker(float_env, env.gym_env, OracleDriver(Oracle(float_env.unwrapped)), track=env.cfg.robot.track)
-        parts = [_tracked_episode(env, tracker, seed + i, max_steps, on_episode) for i in range(episodes)]
+        parts = []
+        for i in range(episodes):
+            rows = Transitions(env)
+            rollout.episode(seed + i, {}, max_steps, hooks=[rows])  # both worlds draw the cabinet from the seed
+            parts.append(torch.cat(rows.rows))
+            if on_episode is not None:
+                on_episode()
     finally:
-        float_env.close()
+        rollout.close()
     return torch.cat(parts).select(*LOSS_KEYS, ("next", "success"))  # the keys `record` keeps
 
 
-def _tracked_episode(env, tracker, seed: int, max_steps: int, on_episode) -> TensorDict:
-    obs, _ = tracker.reset(seed, {})  # both worlds draw the same cabinet from the seed
-    obs = env.noisy(obs.float(), reset_idx=torch.arange(1))
-    rows = []
-    for _ in range(max_steps):
-        nxt = env.step_td(tracker.step())
-        rows.append(TensorDict(observation=obs, action=tracker.last_action.float(), next=nxt, batch_size=[1]))
-        obs = nxt["observation"]
-        if bool(nxt["done"]):
-            break
-    if on_episode is not None:
-        on_episode()
-    return torch.cat(rows)
+class Transitions(Hook):
+    """A rollout hook: the robot's steps as TorchRL transitions of `env` (its noise, reward shift, done flags)."""
+
+    def __init__(self, env):
+        self.env, self.rows = env, []
+
+    def reset(self, rollout, obs) -> None:
+        self.obs = self.env.noisy(obs.float(), reset_idx=torch.arange(1))
+
+    def after_step(self, rollout, t: int, out) -> None:
+        nxt = self.env.step_td(out)
+        self.rows.append(TensorDict(observation=self.obs, action=rollout.last_action().float(), next=nxt,
+                                    batch_size=[1]))
+        self.obs = nxt["observation"]
 
 
 def mixed_batch(online, demos, batch_size: int, demo_ratio: float, n: int = 1) -> TensorDict:

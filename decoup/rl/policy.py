@@ -5,11 +5,10 @@ from __future__ import annotations
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import POLICY, ArtifactStore
 from decoup.rl.sac import make_actor
-from decoup.sim.floating_gripper import SOFT_DRIVE
 
-KIND = "policy"
+KIND = POLICY
 SCHEMA_VERSION = 1
 
 
@@ -36,5 +35,4 @@ class Policy:
 def load(store: ArtifactStore, ref: str = "latest", layout: str | None = None, device="cpu") -> Policy:
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
                         expect={"state_layout": layout} if layout else None)
-    rl = art.manifest.get("config", {}).get("rl", {})  # skills trained before rl.floating_drive had the soft one
-    return Policy(art.torch_load("policy.pt"), rl.get("floating_drive", SOFT_DRIVE), device)
+    return Policy(art.torch_load("policy.pt"), tuple(art.manifest["config"]["rl"]["floating_drive"]), device)

@@ -35,7 +35,14 @@ def handle_noise(cfg) -> tuple[float, float]:
 
 def _env_factory(cfg, cabinets, agent, reward_shift):
     # Workers re-import decoup; the config travels as a plain container.
+    import multiprocessing
+
     from omegaconf import OmegaConf
+
+    if multiprocessing.parent_process() is not None:  # a ParallelEnv worker, not the learner building its specs
+        from decoup.processes import env_worker
+
+        env_worker()
 
     cfg = OmegaConf.create(cfg)
     device = "cuda" if cfg.sim.backend == "physx_cuda" else "cpu"  # ManiSkill's tensors stay where they are

@@ -163,7 +163,8 @@ def print_list(cfg) -> int:
     c = cfg.cabinets
     title = (f"{len(specs)} cabinets: source={c.source}" +
              ("" if c.source == "partnet" else f", catalog={c.catalog}") +
-             f", split={c.split}, split_id={c.split_id}" + (f", train_size={c.train_size}" if c.split == "train" else ""))
+             f", split={c.split}, split_id={c.split_id}" +
+             (f", train_size={c.train_size}" if c.split == "train" else ""))
     table = Table(title=title)
     for col in ("id", "w x d x h (m)", "drawers", "grid", "handles", "travel (m)", "valid"):
         table.add_column(col)

@@ -76,8 +76,7 @@ class DecoupDrawerEnv(BaseEnv):
 
     def __init__(self, *args, cabinets: list[CabinetSpec] | None = None, robot_uids="decoup_floating_gripper",
                  open_extent: float = 0.9, reconfiguration_freq=None, num_envs: int = 1,
-                 camera: dict | None = None, robot_limits: dict | None = None,
-                 floating_drive: tuple[float, float] = fg.TRAIN_DRIVE, **kwargs):
+                 camera: dict, robot_limits: dict, floating_drive: tuple[float, float], **kwargs):
         if not cabinets:
             from decoup.sim.catalog import load_catalog
 
@@ -85,8 +84,8 @@ class DecoupDrawerEnv(BaseEnv):
             cabinets = [cat.specs[i] for i in cat.splits[0]["train"]]
         self.cabinet_specs = list(cabinets)
         self.open_extent = open_extent
-        self.camera_cfg = dict(width=64, height=64, fov_deg=60.0, shader="minimal") | (camera or {})
-        self.robot_limits = dict(base=(1.0, 1.0, 1.5, 0.5), arm=np.pi) | (robot_limits or {})
+        self.camera_cfg = dict(camera)  # the robot section of the configuration (decoup/sim/env.py passes it)
+        self.robot_limits = dict(robot_limits)
         self.floating_drive = tuple(float(v) for v in floating_drive)
         if reconfiguration_freq is None:
             reconfiguration_freq = 1 if num_envs == 1 else 0  # CPU: a new cabinet every episode
@@ -114,17 +113,27 @@ class DecoupDrawerEnv(BaseEnv):
         return CameraConfig("render_camera", pose=pose, width=384, height=384, fov=1.0, near=0.01, far=20)
 
     # ---- scene ------------------------------------------------------------------------------------
-    def _load_agent(self, options: dict):
+    def _agent_class(self):
+        """This world's agent: the registered class with this world's settings (drive, limits, cameras) as class
+        attributes of a subclass of its own, since ManiSkill builds agents from a class; worlds of both kinds with
+        other settings share a process."""
         if self.robot_uids == "decoup_floating_gripper":
-            fg.DecoupFloatingGripper.drive = self.floating_drive  # every load: worlds of both kinds share a process
-            super()._load_agent(options, fg.DecoupFloatingGripper.root_pose())
-        else:
-            from decoup.sim.mobile_panda import DecoupMobilePanda
+            return type("DecoupFloatingGripperWorld", (fg.DecoupFloatingGripper,), dict(drive=self.floating_drive))
+        from decoup.sim.mobile_panda import DecoupMobilePanda
 
-            DecoupMobilePanda.camera = dict(self.camera_cfg)
-            DecoupMobilePanda.base_vel_limit = tuple(self.robot_limits["base"])
-            DecoupMobilePanda.arm_vel_limit = float(self.robot_limits["arm"])
-            super()._load_agent(options, sapien.Pose())
+        return type("DecoupMobilePandaWorld", (DecoupMobilePanda,), dict(
+            camera=dict(self.camera_cfg), base_vel_limit=tuple(self.robot_limits["base"]),
+            arm_vel_limit=float(self.robot_limits["arm"])))
+
+    def _load_agent(self, options: dict):
+        if not hasattr(self, "_agent_cls"):
+            self._agent_cls = self._agent_class()
+        pose = fg.DecoupFloatingGripper.root_pose() if self.robot_uids == "decoup_floating_gripper" else sapien.Pose()
+        uid, self.robot_uids = self.robot_uids, self._agent_cls  # ManiSkill builds an agent class given as the uid
+        try:
+            super()._load_agent(options, pose)
+        finally:
+            self.robot_uids = uid
 
     def _load_scene(self, options: dict):
         self.ground = build_ground(self.scene)

@@ -23,10 +23,8 @@ MAX_LIN_VEL = 0.5  # m/s
 MAX_ANG_VEL = 1.0  # rad/s
 JOINT_VEL_SCALE = np.array([MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3)  # normalized action -> virtual joint velocity
 # The virtual joints' velocity drive (`rl.floating_drive`): damping (N s/m, N m s/rad), force limit (N, N m); the
-# task sets `drive` per world. Under SOFT_DRIVE the closing fingers push the hand a few mm, which an arm-held hand
-# does not allow; the skill trains on the stiff TRAIN_DRIVE.
-TRAIN_DRIVE = (1e4, 2000.0)
-SOFT_DRIVE = (1e3, 200.0)
+# task sets `drive` per world. Under a soft drive ([1e3, 200]) the closing fingers push the hand a few mm, which an
+# arm-held hand does not allow; the skill trains on a stiff one by default.
 FINGER_LIMITS = (-0.01, 0.04)  # m; below zero squeezes thin handles
 
 # Columns: hand x, y, z in world. Hand z (approach) = world x, hand y (finger axis) = world z.
@@ -60,7 +58,7 @@ def rot_to_quat_wxyz(R: np.ndarray) -> list[float]:
 @register_agent()
 class DecoupFloatingGripper(FloatingPandaGripper):
     uid = "decoup_floating_gripper"
-    drive = TRAIN_DRIVE  # set by the task before loading (ManiSkill builds agents itself)
+    drive: tuple[float, float]  # each world's subclass sets it (DrawerEnv._agent_class)
 
     @property
     def _controller_configs(self):

@@ -88,10 +88,10 @@ class DecoupMobilePanda(BaseAgent):
         link=dict(right_panda_leftfinger=dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1),
                   right_panda_rightfinger=dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1)),
     )
-    # Set by the task before loading (ManiSkill builds agents itself): joint velocity limits and camera setup.
-    base_vel_limit = (1.0, 1.0, 1.5, 0.5)
-    arm_vel_limit = np.pi
-    camera = dict(width=64, height=64, fov_deg=60.0, shader="minimal")
+    # Each world's subclass sets them from the robot section of the configuration (DrawerEnv._agent_class).
+    base_vel_limit: tuple[float, ...]
+    arm_vel_limit: float
+    camera: dict
     ee_link_name = "right_panda_hand_tcp"
 
     @property

@@ -21,45 +21,21 @@ import shutil
 import time
 from pathlib import Path
 
-import torch
 from rich.console import Console
 
-from decoup import config, seeds, threads
-from decoup.artifacts import ArtifactStore
+from decoup import config, seeds
+from decoup.artifacts import DATASET, POLICY, ArtifactStore
 from decoup.errors import UserError
-from decoup.processes import claim, die_with_parent
+from decoup.processes import claim
 from decoup.progress import progress
+from decoup.rollout import Hook, run_jobs
 from decoup.sim import catalog
 from decoup.sim.state import DYNAMIC, LAYOUT, OBJECT_FIELDS, ROBOT_LAYOUT, STATIC
 
-KIND = "dataset"
+KIND = DATASET
 SCHEMA_VERSION = 1
 STATE_FIELDS = tuple(name for name, _ in OBJECT_FIELDS)
-COLLECT_KEYS = ("seed", "cabinets", "robot", "sim", "collect")
-
-
-class NoisyDriver:
-    """Adds seeded Gaussian noise to a skill's actions; the noise generator is part of the look-ahead state."""
-
-    def __init__(self, driver, std: float, seed: int):
-        self.driver, self.std = driver, std
-        self.gen = torch.Generator().manual_seed(seed)
-
-    def act(self, env, obs):
-        a = self.driver.act(env, obs)
-        if self.std > 0:
-            a = (a + self.std * torch.randn(a.shape, generator=self.gen)).clamp(-1, 1)
-        return a
-
-    def reset(self):
-        self.driver.reset()
-
-    def get_state(self):
-        return self.driver.get_state(), self.gen.get_state()
-
-    def set_state(self, state):
-        self.driver.set_state(state[0])
-        self.gen.set_state(state[1])
+COLLECT_KEYS = ("seed", "cabinets", "robot", "controller", "sim", "collect")
 
 
 def run_key(cfg) -> str:
@@ -77,105 +53,110 @@ def shard_plan(cfg) -> list[list[int]]:
 
 
 class ShardMaker:
-    """Builds the two worlds once and writes shards of episodes."""
+    """The two worlds, built once per process (`decoup.rollout`); writes shards of episodes."""
 
-    def __init__(self, cfg, store_root: Path):
-        from decoup.control.sync import OracleDriver, PolicyDriver, RobotTracker
+    def __init__(self, cfg, store_root: Path | str, on_frame=None):
         from decoup.rl import policy as policy_mod
-        from decoup.sim.env import make_env, reference_drive
-        from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
-        from decoup.sim.oracle import Oracle
+        from decoup.rollout import Rollout
 
-        threads.for_simulation()
-        self.cfg = cfg
+        self.cfg, self.on_frame = cfg, on_frame
         self.specs = catalog.select(cfg.cabinets)
         skill = None if cfg.collect.skill == "oracle" else policy_mod.load(
             ArtifactStore(store_root), cfg.collect.skill, layout=LAYOUT.version)
-        self.fe = make_env(cfg, cabinets=self.specs, floating_drive=reference_drive(cfg, getattr(skill, "drive", None)))
-        self.re = make_env(cfg, agent="mobile_panda", obs_mode="pointcloud", cabinets=self.specs)
-        base = OracleDriver(Oracle(self.fe)) if skill is None else PolicyDriver(skill)
-        self.driver = NoisyDriver(base, cfg.collect.noise, cfg.seed)
-        joints = BASE_JOINTS + ARM_JOINTS
-        self.tracker = RobotTracker(self.fe, self.re, self.driver, cfg.collect.controller,
-                                    locked=[joints.index(j) for j in cfg.robot.locked_joints], track=cfg.robot.track)
+        self.rollout = Rollout(cfg, self.specs, skill, "robot", obs_mode="pointcloud", noise=cfg.collect.noise)
 
-    def write(self, path: Path, episodes: list[int], on_frame=None) -> dict:
+    def __call__(self, job: tuple[str, list[int]]) -> dict:
+        return self.write(Path(job[0]), job[1])
+
+    def write(self, path: Path, episodes: list[int]) -> dict:
         from decoup.viz.mcap_io import ShardWriter
 
-        cfg, dt_ns = self.cfg, int(1e9 / self.re.unwrapped.control_freq)
+        cfg = self.cfg
         info = dict(file=path.name, episodes=len(episodes), frames=0)
-        demos = cfg.collect.demos
-        with ShardWriter(path, LAYOUT, STATE_FIELDS, robot_layout=ROBOT_LAYOUT if demos else None) as w:
+        with ShardWriter(path, LAYOUT, STATE_FIELDS, robot_layout=ROBOT_LAYOUT if cfg.collect.demos else None) as w:
             for e in episodes:
                 seed, options = episode_reset(cfg, e, len(self.specs))
-                ci = options["cabinet_index"]
-                self.driver.gen.manual_seed(seed)
-                obs, _ = self.tracker.reset(seed, options)
-                frames, success = 0, False
-                for t in range(cfg.collect.max_steps):
-                    seen = self._seen(obs) if demos else None  # (o_t, a_t, r_t): the frame before the step
-                    obs, r, term, trunc, step_info = self.tracker.step()
-                    t_ns = (e * 1000 + t) * dt_ns
-                    if demos:
-                        ended = bool(term[0]) or bool(trunc[0]) or t == cfg.collect.max_steps - 1
-                        w.write_frame(t_ns, e, t, *seen[:-1], action=dict(
-                            action=self.tracker.last_action[0].numpy(), reward=float(r[0]), terminated=bool(term[0]),
-                            truncated=ended and not bool(term[0]), robot_state=seen[-1]))
-                    else:
-                        w.write_frame(t_ns, e, t, *self._seen(obs)[:-1])
-                    frames += 1
-                    success |= bool(step_info["success"][0])
-                    if on_frame:
-                        on_frame()
-                    if bool(term[0]) or bool(trunc[0]):
-                        break
-                u = self.re.unwrapped
-                w.add_episode(e, dict(cabinet=self.specs[ci].id, seed=seed, split=cfg.cabinets.split,
-                                      drawer=u.target_index[0], frames=frames, success=success,
-                                      skill=cfg.collect.skill))
-                info["frames"] += frames
+                record, _ = self.rollout.episode(seed, options, cfg.collect.max_steps, hooks=[Frames(self, w, e)])
+                w.add_episode(e, dict(cabinet=self.specs[options["cabinet_index"]].id, seed=seed,
+                                      split=cfg.cabinets.split, drawer=self.rollout.acting.target_index[0],
+                                      frames=record["length"], success=record["success"], skill=cfg.collect.skill))
+                info["frames"] += record["length"]
         return info
 
-    def _seen(self, obs) -> tuple:
+    def seen(self, obs) -> tuple:
         """A frame's arguments of ShardWriter.write_frame (copies: they may be kept across a step), then the
         robot's state vector."""
         pc = obs["pointcloud"]
         vec = obs["extra"]["state"][0]
         state = ROBOT_LAYOUT.unpack(vec)
-        p_r, _ = self.re.unwrapped.hand_pose()
-        p_f, _ = self.fe.unwrapped.hand_pose()
-        q_r = self.re.unwrapped.agent.hand.pose.q[0]
-        q_f = self.fe.unwrapped.agent.hand.pose.q[0]
+        robot, floating = self.rollout.acting, self.rollout.floating
         c = lambda x: x.numpy().copy()  # noqa: E731
         return (c(pc["xyz"][0]), c(pc["rgb"][0]), c(pc["mask"][0]), {k: c(state[k]) for k in STATE_FIELDS},
-                (c(p_r[0]), c(q_r)), (c(p_f[0]), c(q_f)), c(vec))
+                (c(robot.hand_pose()[0][0]), c(robot.agent.hand.pose.q[0])),
+                (c(floating.hand_pose()[0][0]), c(floating.agent.hand.pose.q[0])), c(vec))
 
     def close(self):
-        self.fe.close()
-        self.re.close()
+        self.rollout.close()
 
 
-def _worker(args):
-    cfg_dict, root, path, episodes = args
+class Frames(Hook):
+    """A rollout hook: every robot step of episode e as a frame of the shard. Plain datasets pair the observation
+    after a step with its object state; demonstrations (`collect.demos`) the observation before a step with the
+    action taken from it, the reward and the done flags that followed."""
+
+    def __init__(self, maker: ShardMaker, writer, e: int):
+        self.maker, self.w, self.e = maker, writer, e
+        self.dt_ns = int(1e9 / maker.rollout.acting.control_freq)
+
+    def before_step(self, rollout, t: int, obs) -> None:
+        if self.maker.cfg.collect.demos:
+            self.before = self.maker.seen(obs)
+
+    def after_step(self, rollout, t: int, out) -> None:
+        obs, r, term, trunc, _ = out
+        t_ns = (self.e * 1000 + t) * self.dt_ns
+        if self.maker.cfg.collect.demos:
+            ended = bool(term[0]) or bool(trunc[0]) or t == self.maker.cfg.collect.max_steps - 1
+            self.w.write_frame(t_ns, self.e, t, *self.before[:-1], action=dict(
+                action=rollout.last_action()[0].numpy(), reward=float(r[0]), terminated=bool(term[0]),
+                truncated=ended and not bool(term[0]), robot_state=self.before[-1]))
+        else:
+            self.w.write_frame(t_ns, self.e, t, *self.maker.seen(obs)[:-1])
+        if self.maker.on_frame:
+            self.maker.on_frame()
+
+
+def _shard_maker(cfg_dict: dict, root: str, on_frame=None) -> ShardMaker:
+    """A ShardMaker in a worker process (the configuration travels as plain data)."""
     from omegaconf import OmegaConf
 
-    maker = ShardMaker(OmegaConf.create(cfg_dict), Path(root))
-    try:
-        return maker.write(Path(path), episodes)
-    finally:
-        maker.close()
+    return ShardMaker(OmegaConf.create(cfg_dict), root, on_frame)
 
 
-def run(cfg) -> int:
+FRAME_BYTES = 20_000  # a frame in an MCAP shard: 1200 points (xyz, rgb, masks), state, transforms (15 KB measured)
+
+
+def disk_needed(cfg) -> int:
+    """Every episode at its longest; publishing hard-links the shards, so they are not written twice."""
+    return cfg.collect.episodes * cfg.collect.max_steps * FRAME_BYTES
+
+
+def check(cfg) -> None:
+    """Everything that can fail before the simulation starts: the split, the cabinets, the skill."""
     if cfg.cabinets.split == "all":
         raise UserError("collect needs cabinets.split=train (training data), val (held-out data for tuning) or "
                         "test (evaluation-only data)", "pass --split train, --split val or --split test")
-    console = Console(stderr=True)
-    store = ArtifactStore(config.outputs_dir(cfg))
-    if cfg.collect.skill != "oracle":  # fail before any work when the skill is missing or incompatible
+    catalog.select(cfg.cabinets)
+    if cfg.collect.skill != "oracle":
         from decoup.rl import policy as policy_mod
 
-        policy_mod.load(store, cfg.collect.skill, layout=LAYOUT.version)
+        policy_mod.load(ArtifactStore(config.outputs_dir(cfg)), cfg.collect.skill, layout=LAYOUT.version)
+
+
+def run(cfg) -> int:
+    check(cfg)
+    console = Console(stderr=True)
+    store = ArtifactStore(config.outputs_dir(cfg))
     work = store.root / "collect" / ".work" / run_key(cfg)
     with claim(work, "collect"):
         return _collect(cfg, store, work, console)
@@ -202,21 +183,12 @@ def _collect(cfg, store, work, console) -> int:
     budget = sum(len(plan[i]) for i in todo) * cfg.collect.max_steps
     with progress("frames") as bar:
         task = bar.add_task("collect", total=budget, status=f"{len(todo)} shards to write")
-        if cfg.collect.workers <= 1:
-            maker = ShardMaker(cfg, store.root)
-            try:
-                for n, i in enumerate(todo):
-                    maker.write(paths[i], plan[i], on_frame=lambda: bar.advance(task))
-                    bar.update(task, status=f"shard {n + 1}/{len(todo)}")
-            finally:
-                maker.close()
-        else:
-            import multiprocessing as mp
-
-            jobs = [(config.to_dict(cfg), str(store.root), str(paths[i]), plan[i]) for i in todo]
-            with mp.get_context("spawn").Pool(cfg.collect.workers, initializer=die_with_parent) as pool:
-                for n, info in enumerate(pool.imap_unordered(_worker, jobs)):
-                    bar.update(task, advance=info["frames"], status=f"shard {n + 1}/{len(todo)}")
+        serial = cfg.collect.workers <= 1  # then progress per frame, else per shard
+        jobs = [(str(paths[i]), plan[i]) for i in todo]
+        done = run_jobs(_shard_maker, (config.to_dict(cfg), str(store.root)), jobs, cfg.collect.workers,
+                        ordered=False, local=dict(on_frame=lambda: bar.advance(task)))
+        for n, (_, info) in enumerate(done):
+            bar.update(task, advance=0 if serial else info["frames"], status=f"shard {n + 1}/{len(todo)}")
     return _publish(cfg, store, paths, plan, time.time() - t0, work)
 
 
@@ -239,7 +211,7 @@ def _publish(cfg, store, paths, plan, wall, work) -> int:
         successes += sum(m.get("success") == "True" for k, m in meta.items() if k.startswith("episode-"))
     parents = {}
     if cfg.collect.skill != "oracle":
-        parents["policy"] = store.resolve("policy", cfg.collect.skill, verify=False).id
+        parents[POLICY] = store.resolve(POLICY, cfg.collect.skill, verify=False).id
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
         for path in paths:  # linked, not moved: a publish that fails (disk full, a kill) leaves the shards in place
             _link_or_copy(path, w.dir / path.name)

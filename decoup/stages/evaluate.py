@@ -25,16 +25,16 @@ from rich.console import Console
 from rich.table import Table
 
 from decoup import config, seeds, threads
-from decoup.artifacts import PRODUCERS, ArtifactStore
+from decoup.artifacts import IL_POLICY, POLICY, PRODUCERS, RESULTS, VISION, ArtifactStore
 from decoup.errors import UserError
 from decoup.progress import progress
+from decoup.rollout import Hook, run_jobs
 from decoup.sim import catalog
-from decoup.sim.episode import EpisodeTally
-from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
+from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS, N_BASE_ARM
 from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
 from decoup.stats import mean_ci95
 
-KIND = "results"
+KIND = RESULTS
 SCHEMA_VERSION = 2
 
 
@@ -97,19 +97,28 @@ def variant_name(cfg, policy_agent: str, il_algo: str | None = None) -> str:
     return f"{cfg.eval.agent}-{'v' if cfg.eval.state == 'vision' else 's'}"
 
 
-def check(cfg, store) -> tuple[str, str]:
-    """Fail fast, before any simulation: (variant, skill reference)."""
+def check(cfg, store: ArtifactStore | None = None) -> tuple[str, str]:
+    """Everything that can fail before the simulation starts: (variant, skill reference)."""
+    store = store or ArtifactStore(config.outputs_dir(cfg))
+    catalog.select(cfg.cabinets)
+    moved = bool(cfg.eval.handle_offset or cfg.eval.handle_noise)
+    if moved and (cfg.eval.state == "vision" or cfg.eval.il_policy or cfg.eval.policy == "oracle"):
+        raise UserError("eval.handle_offset and eval.handle_noise move the true handle position a skill is given",
+                        "use them with eval.state=truth and a floating-gripper policy (the oracle reads the simulator)")
     if cfg.eval.agent == "ee" and cfg.robot.locked_joints:
         raise UserError("robot.locked_joints needs eval.agent=robot", "drop robot.locked_joints or use --agent robot")
-    upstream = {"vision": cfg.eval.vision} if cfg.eval.state == "vision" else {}
+    upstream = {VISION: cfg.eval.vision} if cfg.eval.state == "vision" else {}
     if cfg.eval.il_policy:
-        upstream["il-policy"] = cfg.eval.il_policy
+        upstream[IL_POLICY] = cfg.eval.il_policy
     elif cfg.eval.policy != "oracle":
-        upstream["policy"] = cfg.eval.policy
+        upstream[POLICY] = cfg.eval.policy
     check_unseen(cfg, store, upstream)
     pol, ref, agent = _load_policy(cfg, store)
+    if moved and agent == "mobile_panda":
+        raise UserError("eval.handle_offset and eval.handle_noise are for the decoupled skill (ee-s, robot-s)",
+                        "evaluate SAC-robot without them")
     if cfg.eval.state == "vision":
-        from decoup.stages import train_vision
+        from decoup.vision import artifact as vision_artifact
 
         if agent == "mobile_panda":
             raise UserError("state=vision is for the decoupled skill (ee-v, robot-v), not SAC-robot",
@@ -117,7 +126,7 @@ def check(cfg, store) -> tuple[str, str]:
         if ref == "oracle":
             raise UserError("the oracle reads the simulator, not the state: state=vision needs a policy",
                             "pass --policy latest (a train-rl artifact)")
-        train_vision.load(store, cfg.eval.vision)
+        vision_artifact.resolve(store, cfg.eval.vision)
     return variant_name(cfg, agent, getattr(pol, "algo", None)), ref
 
 
@@ -141,12 +150,10 @@ def check_unseen(cfg, store, upstream: dict[str, str]) -> None:
 
 
 class Evaluator:
-    """The worlds of one variant, built once per process; runs seeded episodes."""
+    """The worlds of one variant, built once per process (`decoup.rollout`); runs seeded episodes."""
 
-    def __init__(self, cfg, store_root: Path, pointcloud: bool = False):
-        from decoup.control.sync import OracleDriver, PolicyDriver, RobotTracker, VisionDriver
-        from decoup.sim.env import make_env, reference_drive
-        from decoup.sim.oracle import Oracle
+    def __init__(self, cfg, store_root: Path | str, pointcloud: bool = False):
+        from decoup.rollout import Rollout
 
         threads.for_simulation()
         self.cfg = cfg
@@ -155,134 +162,67 @@ class Evaluator:
         pol, _, agent = _load_policy(cfg, store)
         vision = cfg.eval.state == "vision"
         obs_mode = "pointcloud" if (pointcloud or vision or cfg.eval.il_policy) else "state"
-        self.tracker = None
-        drive = getattr(pol, "drive", None)  # a skill acts in a world with the drive it trained with
-        if agent == "mobile_panda":  # SAC-robot: the policy drives the robot's joints itself
-            self.env = make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, cabinets=self.specs)
-            self.float_env = None
-        elif cfg.eval.agent == "robot":
-            self.float_env = make_env(cfg, cabinets=self.specs, floating_drive=reference_drive(cfg, drive))
-            self.env = make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, cabinets=self.specs)
-        else:
-            self.float_env = self.env = make_env(cfg, obs_mode=obs_mode, cabinets=self.specs, floating_drive=drive)
-        if cfg.eval.il_policy:
-            from decoup.il.policy import ILDriver
-
-            driver = ILDriver(pol)
-        else:
-            driver = OracleDriver(Oracle(self.float_env)) if pol is None else PolicyDriver(pol)
-        self.variant = variant_name(cfg, agent, getattr(pol, "algo", None))
-        self.estimator = None
+        body = "direct" if agent == "mobile_panda" else cfg.eval.agent
+        estimator = None
         if vision:
-            from decoup.stages import train_vision
+            from decoup.vision import artifact as vision_artifact
 
-            self.estimator = train_vision.estimator(store, cfg.eval.vision, cfg.eval.open_margin)
-            driver = VisionDriver(driver, self.estimator)
-        self.driver = driver
-        if cfg.eval.agent == "robot" and agent != "mobile_panda":
-            joints = BASE_JOINTS + ARM_JOINTS
-            self.tracker = RobotTracker(self.float_env, self.env, driver, cfg.eval.controller, cfg.eval.lookahead_k,
-                                        cfg.eval.omega1, cfg.eval.omega2,
-                                        locked=[joints.index(j) for j in cfg.robot.locked_joints], track=cfg.robot.track)
-        self.robot = self.env.unwrapped.robot_uids == "decoup_mobile_panda"
+            estimator = vision_artifact.estimator(store, cfg.eval.vision, cfg.eval.open_margin)
+        self.rollout = Rollout(cfg, self.specs, pol, body, obs_mode=obs_mode, estimator=estimator,
+                               handle=(list(cfg.eval.handle_offset), cfg.eval.handle_noise))
+        self.variant = variant_name(cfg, agent, getattr(pol, "algo", None))
+
+    def __call__(self, job: tuple[int, int]) -> tuple[dict, dict]:
+        return self.episode(*job)
 
     def episode(self, s: int, i: int, record_stem: Path | None = None) -> tuple[dict, dict]:
         """(record, trace) of episode i of seed s; trace: per-step joint velocities and hand positions (robot)."""
-        cfg = self.cfg
         ci = i % len(self.specs)
         seed = seeds.evaluation(s, i)
-        options = dict(reconfigure=True, cabinet_index=ci)
-        rec = self._recording(record_stem, s, i, seed, ci) if record_stem is not None else None
-        if self.tracker is not None:
-            on_step = (lambda t, out: rec.add(self._frame(t, out))) if rec else None
-            res = self.tracker.run_episode(seed, options, cfg.sim.max_episode_steps, on_step=on_step)
-            trace = {k: np.asarray(v, dtype=np.float32) for k, v in self.tracker.trace.items()}
-        else:
-            res, trace = self._direct_episode(seed, options, rec)
-        if self.estimator is not None:
-            res["vision_infer_ms"] = float(np.median(self.estimator.infer_s) * 1e3)
-            err = np.asarray(self.estimator.errors, dtype=float).reshape(-1, 3)
-            for k, name in enumerate(("vision_handle_err_cm", "vision_opening_err_cm", "vision_travel_err_cm")):
-                res[name] = float(np.median(err[:, k])) if len(err) else float("nan")  # median over the steps
-            self.estimator.infer_s.clear()
-            self.estimator.errors.clear()
-        u = (self.float_env or self.env).unwrapped
-        record = dict(episode=i, seed=s, reset_seed=seed, cabinet=self.specs[ci].id, drawer=u.target_index[0], **res)
-        if rec is not None:
-            rec.save()
+        hooks = [] if record_stem is None else [Recorder(self, record_stem, s, i, seed, ci)]
+        res, trace = self.rollout.episode(seed, dict(reconfigure=True, cabinet_index=ci), hooks=hooks)
+        record = dict(episode=i, seed=s, reset_seed=seed, cabinet=self.specs[ci].id,
+                      drawer=(self.rollout.floating or self.rollout.acting).target_index[0], **res)
         return record, trace
 
-    def _direct_episode(self, seed: int, options: dict, rec) -> tuple[dict, dict]:
-        """The skill acts on this env's own agent: the floating gripper (ee-s, ee-v) or the robot (SAC-robot)."""
-        env, driver = self.env, self.driver
-        obs, info = env.reset(seed=seed, options=options)
-        driver.reset()
-        observe = getattr(driver, "observe", None)
-        tally = EpisodeTally()
-        trace = dict(qdot=[], ee_pos=[])
-        for t in range(self.cfg.sim.max_episode_steps):
-            if observe is not None:
-                observe(obs["pointcloud"])
-            out = env.step(driver.act(env.unwrapped, obs))
-            obs, r, term, trunc, info = out
-            tally.add(r, info)
-            if self.robot:
-                trace["qdot"].append(env.unwrapped.agent.robot.get_qvel()[0, :11].numpy().astype(np.float32))
-                trace["ee_pos"].append(env.unwrapped.hand_pose()[0][0].numpy().astype(np.float32))
-            if rec is not None:
-                rec.add(self._frame(t, out))
-            if bool(term[0]) or bool(trunc[0]):
-                break
-        res = tally.record()
-        trace = {k: np.asarray(v, dtype=np.float32) for k, v in trace.items()}
-        if self.robot:
-            res["max_qdot"] = float(np.abs(trace["qdot"][:, len(BASE_JOINTS):]).max(initial=0.0))
-        return res, trace
+    def close(self) -> None:
+        self.rollout.close()
 
-    # ---- recordings -------------------------------------------------------------------------------
-    def _recording(self, stem: Path, s: int, i: int, seed: int, ci: int):
+
+class Recorder(Hook):
+    """A rollout hook: the episode as a rerun .rrd + MCAP recording (hand, the floating gripper it follows, point
+    cloud, joint velocities, reward)."""
+
+    def __init__(self, ev: Evaluator, stem: Path, s: int, i: int, seed: int, ci: int):
         from decoup.viz.recording import EpisodeRecording
 
-        meta = dict(variant=self.variant,
-                    seed=s, episode=i, reset_seed=seed, cabinet=self.specs[ci].id, split=self.cfg.cabinets.split,
-                    controller=self.cfg.eval.controller if self.tracker else None)
-        return EpisodeRecording(stem, meta, joint_names=list(BASE_JOINTS + ARM_JOINTS) if self.robot else None)
+        r = ev.rollout
+        meta = dict(variant=ev.variant, seed=s, episode=i, reset_seed=seed, cabinet=ev.specs[ci].id,
+                    split=ev.cfg.cabinets.split, controller=ev.cfg.controller.kind if r.tracker else None)
+        self.rec = EpisodeRecording(stem, meta, joint_names=list(BASE_JOINTS + ARM_JOINTS) if r.on_robot else None)
 
-    def _frame(self, t: int, out):
+    def after_step(self, rollout, t: int, out) -> None:
         from decoup.viz.recording import Frame
 
         obs, r, _, _, info = out
-        u = self.env.unwrapped
+        u = rollout.acting
         pose = lambda link: (link.pose.p[0].numpy(), link.pose.q[0].numpy())  # noqa: E731
-        gripper = pose(self.float_env.unwrapped.agent.hand) if self.tracker is not None else None
+        gripper = pose(rollout.floating.agent.hand) if rollout.tracker is not None else None
         pc = obs["pointcloud"] if isinstance(obs, dict) and "pointcloud" in obs else None
         points = (pc["xyz"][0].numpy(), pc["rgb"][0].numpy(), pc["mask"][0].numpy()) if pc is not None else None
-        qdot = u.agent.robot.get_qvel()[0, :11].numpy() if self.robot else None
-        return Frame(step=t, time_s=t / u.control_freq, hand=pose(u.agent.hand), gripper=gripper,
-                     reward=float(r[0]), success=bool(info["success"][0]), joint_vel=qdot, points=points)
+        qdot = u.agent.robot.get_qvel()[0, :N_BASE_ARM].numpy() if rollout.on_robot else None
+        self.rec.add(Frame(step=t, time_s=t / u.control_freq, hand=pose(u.agent.hand), gripper=gripper,
+                           reward=float(r[0]), success=bool(info["success"][0]), joint_vel=qdot, points=points))
 
-    def close(self) -> None:
-        self.env.close()
-        if self.float_env is not None and self.float_env is not self.env:
-            self.float_env.close()
+    def end(self, rollout, record: dict) -> None:
+        self.rec.save()
 
 
-# ---- process pool: one Evaluator per worker -----------------------------------------------------------
-_WORKER: Evaluator | None = None
-
-
-def _init_worker(cfg_dict: dict, root: str) -> None:
-    global _WORKER
+def _evaluator(cfg_dict: dict, root: str) -> Evaluator:
+    """An Evaluator in a worker process (the configuration travels as plain data)."""
     from omegaconf import OmegaConf
 
-    from decoup.processes import die_with_parent
-
-    die_with_parent()
-    _WORKER = Evaluator(OmegaConf.create(cfg_dict), Path(root))
-
-
-def _run_job(job: tuple[int, int]) -> tuple[dict, dict]:
-    return _WORKER.episode(*job)
+    return Evaluator(OmegaConf.create(cfg_dict), root)
 
 
 def run(cfg) -> int:
@@ -312,20 +252,8 @@ def run(cfg) -> int:
             finally:
                 ev.close()
         rest = [j for j in jobs if j not in results]
-        if rest and cfg.eval.workers > 1:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(min(cfg.eval.workers, len(rest)), initializer=_init_worker,
-                                              initargs=(config.to_dict(cfg), str(store.root))) as pool:
-                for job, res in zip(rest, pool.imap(_run_job, rest)):
-                    done(job, res)
-        elif rest:
-            ev = Evaluator(cfg, store.root)
-            try:
-                for job in rest:
-                    done(job, ev.episode(*job))
-            finally:
-                ev.close()
+        for job, res in run_jobs(_evaluator, (config.to_dict(cfg), str(store.root)), rest, cfg.eval.workers):
+            done(job, res)
     episodes = [results[j][0] for j in jobs]
     return _publish(cfg, store, variant, policy_ref, episodes, [results[j][1] for j in jobs], rec_dir)
 
@@ -334,17 +262,17 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir) -> int:
     import shutil
 
     summary = aggregate(episodes, list(cfg.eval.seeds))
-    kind = "il-policy" if cfg.eval.il_policy else "policy"
+    kind = IL_POLICY if cfg.eval.il_policy else POLICY
     parents = {} if policy_ref == "oracle" else {kind: policy_ref}  # its id, also when given as a path elsewhere
     if cfg.eval.state == "vision":
-        parents["vision"] = store.resolve("vision", cfg.eval.vision, verify=False).id
+        parents[VISION] = store.resolve(VISION, cfg.eval.vision, verify=False).id
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
         with open(w.dir / "episodes.jsonl", "w") as f:
             for e in episodes:
                 f.write(json.dumps(e) + "\n")
         robot = variant.startswith("robot")
-        info = dict(variant=variant, controller=cfg.eval.controller if robot else None,
-                    track=cfg.robot.track if robot else None,
+        info = dict(variant=variant, controller=cfg.controller.kind if robot else None,
+                    track=cfg.controller.track if robot else None,
                     state=cfg.eval.state, split=cfg.cabinets.split, train_size=cfg.cabinets.train_size,
                     split_id=cfg.cabinets.split_id, skill=policy_ref, locked_joints=list(cfg.robot.locked_joints),
                     aggregated=summary, per_seed=per_seed(episodes, list(cfg.eval.seeds)))

@@ -15,12 +15,11 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from decoup import config, threads
-from decoup.artifacts import ArtifactStore
+from decoup import config, seeds
+from decoup.artifacts import ORACLE, ArtifactStore
 from decoup.progress import progress
+from decoup.rollout import Hook, Rollout
 from decoup.sim import catalog
-from decoup.sim.env import make_env
-from decoup.sim.oracle import Oracle, run_episode
 from decoup.viz.plots import reward_by_stage
 
 SCHEMA_VERSION = 1
@@ -43,38 +42,58 @@ def summarize(episodes: list[dict]) -> dict:
         "cabinets": len({ep["cabinet"] for ep in episodes}),
         "success_rate": float(np.mean(succ)),
         "mean_length": float(np.mean([ep["length"] for ep in episodes])),
-        "mean_length_success": float(np.mean([ep["length"] for ep in episodes if ep["success"]])) if any(succ) else None,
+        "mean_length_success": float(np.mean([ep["length"] for ep in episodes if ep["success"]]))
+        if any(succ) else None,
         "reward_rises_by_stage": float(np.mean([stage_rewards_rise(ep) for ep in episodes if ep["success"]]))
         if any(succ) else None,
         "success_by_handle": {k: float(np.mean(v)) for k, v in sorted(by_family.items())},
     }
 
 
+def check(cfg) -> None:
+    """Everything that can fail before the simulation starts: the cabinets exist."""
+    catalog.select(cfg.cabinets)
+
+
+class StageTrace(Hook):
+    """A rollout hook: the reward and the task's stage of every step."""
+
+    def reset(self, rollout, obs) -> None:
+        self.rewards, self.stages = [], []
+
+    def after_step(self, rollout, t: int, out) -> None:
+        self.rewards.append(float(out[1][0]))
+        self.stages.append(int(out[4]["stage"][0]))
+
+    def end(self, rollout, record: dict) -> None:
+        record.update(rewards=self.rewards, stages=self.stages)
+
+
 def run(cfg) -> int:
-    threads.for_simulation()
     specs = catalog.select(cfg.cabinets)
     n_per = cfg.oracle.episodes_per_cabinet
-    env = make_env(cfg, cabinets=specs)
-    oracle = Oracle(env)
+    rollout = Rollout(cfg, specs, None, "ee")
     episodes = []
     t0 = time.time()
-    with progress("episodes") as bar:
-        task = bar.add_task("oracle", total=len(specs) * n_per, status="")
-        for ci, spec in enumerate(specs):
-            for e in range(n_per):
-                k = e % len(spec.drawers)
-                seed = cfg.seed * 1_000_000 + ci * 1000 + e
-                res = run_episode(env, oracle, seed=seed,
-                                  options=dict(reconfigure=True, cabinet_index=ci, target_drawer=k))
-                episodes.append(dict(cabinet=spec.id, seed=seed, drawer=k, handle=spec.drawers[k].handle.family,
-                                     **res))
-                rate = np.mean([ep["success"] for ep in episodes])
-                bar.update(task, advance=1, status=f"success {rate:.2f}")
-    env.close()
+    try:
+        with progress("episodes") as bar:
+            task = bar.add_task("oracle", total=len(specs) * n_per, status="")
+            for ci, spec in enumerate(specs):
+                for e in range(n_per):
+                    k = e % len(spec.drawers)
+                    seed = seeds.oracle(cfg.seed, ci, e)
+                    res, _ = rollout.episode(seed, dict(reconfigure=True, cabinet_index=ci, target_drawer=k),
+                                             hooks=[StageTrace()])
+                    episodes.append(dict(cabinet=spec.id, seed=seed, drawer=k, handle=spec.drawers[k].handle.family,
+                                         **res))
+                    rate = np.mean([ep["success"] for ep in episodes])
+                    bar.update(task, advance=1, status=f"success {rate:.2f}")
+    finally:
+        rollout.close()
     summary = summarize(episodes) | {"wall_s": round(time.time() - t0, 1)}
 
     store = ArtifactStore(config.outputs_dir(cfg))
-    with store.write("oracle", schema_version=SCHEMA_VERSION, config=config.to_dict(cfg)) as w:
+    with store.write(ORACLE, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg)) as w:
         with open(w.dir / "episodes.jsonl", "w") as f:
             for ep in episodes:
                 f.write(json.dumps(ep) + "\n")

@@ -23,11 +23,14 @@ from omegaconf import OmegaConf
 from rich.console import Console
 
 from decoup import config
-from decoup.artifacts import ArtifactStore, write_json_atomic
+from decoup.artifacts import DATASET, IL_POLICY, POLICY, RESULTS, VISION, ArtifactStore, write_json_atomic
 from decoup.errors import UserError
+from decoup.sim import catalog
+from decoup.stages import collect, train_rl
 from decoup.stages.collect import COLLECT_KEYS
-from decoup.stages.train_rl import SKILL_UNREAD, TRAINING_KEYS
+from decoup.stages.train_rl import ROBOT_TRAINING_KEYS, TRAINING_KEYS
 from decoup.stages.train_rl import UNREAD as TRAIN_UNREAD
+from decoup.variants import IL_VARIANTS
 
 # Variant -> eval overrides (the policy is filled in per step).
 VARIANT_OVERRIDES = {
@@ -36,7 +39,6 @@ VARIANT_OVERRIDES = {
     "sac-robot": dict(agent="robot", state="truth"),
     "bc-robot": dict(agent="robot", state="truth"), "bcq-robot": dict(agent="robot", state="truth"),
 }
-IL_VARIANTS = ("bc-robot", "bcq-robot")
 
 
 @dataclass
@@ -109,56 +111,71 @@ class Pipeline:
 
 TRAIN = TRAINING_KEYS  # the sections each stage reads
 COLLECT = COLLECT_KEYS
-EVAL = ("seed", "cabinets", "robot", "sim", "eval")
+EVAL = ("seed", "cabinets", "robot", "controller", "sim", "eval")
+
+
+def check(cfg) -> None:
+    """Everything that can fail before the first step: the skill's training cabinets, the splits to evaluate."""
+    train_rl.check(derive(cfg, {"cabinets.split": "train"}))
+    for split in cfg.pipeline.splits:
+        catalog.select(derive(cfg, {"cabinets.split": split}).cabinets)
+
+
+def disk_needed(cfg) -> int:
+    """The skill's training and the two collections; SAC-robot's training when it is a variant."""
+    agents = 2 if "sac-robot" in cfg.pipeline.variants else 1
+    heldout = derive(cfg, {"collect.episodes": cfg.pipeline.heldout_episodes})
+    return agents * train_rl.disk_needed(cfg) + collect.disk_needed(cfg) + collect.disk_needed(heldout)
 
 
 def run(cfg) -> int:
+    check(cfg)
     p = Pipeline(cfg)
     variants, splits = list(cfg.pipeline.variants), list(cfg.pipeline.splits)
     train = dict(**{"cabinets.split": "train"})
-    policy = p.run(Step("train-rl", "train_rl", "policy", TRAIN, train | {"rl.agent": "floating_gripper"},
-                         unread=SKILL_UNREAD))
+    policy = p.run(Step("train-rl", "train_rl", POLICY, TRAIN, train | {"rl.agent": "floating_gripper"},
+                         unread=TRAIN_UNREAD))
     sac_robot = None
     if "sac-robot" in variants:
         # The same SAC as the skill's, demonstrations included (the robot performs them through the QP).
-        sac_robot = p.run(Step("train-rl (SAC-robot)", "train_rl", "policy", TRAIN, train | {"rl.agent": "mobile_panda"},
-                               unread=TRAIN_UNREAD))
+        sac_robot = p.run(Step("train-rl (SAC-robot)", "train_rl", POLICY, ROBOT_TRAINING_KEYS,
+                               train | {"rl.agent": "mobile_panda"}, unread=TRAIN_UNREAD))
     vision = None
     if any(v.endswith("-v") for v in variants):
         skill = policy if cfg.collect.skill != "oracle" else "oracle"
-        parents = {} if skill == "oracle" else {"policy": policy}
-        dataset = p.run(Step("collect", "collect", "dataset", COLLECT, train | {"collect.skill": skill}, parents))
+        parents = {} if skill == "oracle" else {POLICY: policy}
+        dataset = p.run(Step("collect", "collect", DATASET, COLLECT, train | {"collect.skill": skill}, parents))
         heldout = ""
         if cfg.pipeline.heldout_episodes:  # the vision metrics on unseen cabinets: val, never test
-            heldout = p.run(Step("collect (val cabinets)", "collect", "dataset", COLLECT,
+            heldout = p.run(Step("collect (val cabinets)", "collect", DATASET, COLLECT,
                                  {"cabinets.split": "val", "collect.skill": skill,
                                   "collect.episodes": cfg.pipeline.heldout_episodes}, parents))
-        vision = p.run(Step("train-vision", "train_vision", "vision", ("seed", "vision"),
+        vision = p.run(Step("train-vision", "train_vision", VISION, ("seed", "vision"),
                             {"vision.dataset": dataset, "vision.heldout_dataset": heldout},
                             dict(dataset=dataset, heldout_dataset=heldout)))
     il = {}  # BC-robot / BCQ-robot: demonstrations of the decoupled system, then offline training
     il_algos = [v.split("-")[0] for v in variants if v in IL_VARIANTS]
     if il_algos:
         skill = policy if cfg.collect.skill != "oracle" else "oracle"
-        parents = {} if skill == "oracle" else {"policy": policy}
-        demos = p.run(Step("collect (demonstrations)", "collect", "dataset", COLLECT,
+        parents = {} if skill == "oracle" else {POLICY: policy}
+        demos = p.run(Step("collect (demonstrations)", "collect", DATASET, COLLECT,
                            train | {"collect.skill": skill, "collect.demos": True}, parents))
         for algo in il_algos:
-            il[algo] = p.run(Step(f"train-il {algo}", "train_il", "il-policy", ("seed", "il"),
+            il[algo] = p.run(Step(f"train-il {algo}", "train_il", IL_POLICY, ("seed", "il"),
                                   {"il.algo": algo, "il.dataset": demos}, dict(dataset=demos)))
     for variant in variants:
         for split in splits:
             over = {f"eval.{k}": v for k, v in VARIANT_OVERRIDES[variant].items()} | {"cabinets.split": split}
             if variant in IL_VARIANTS:
                 art = il[variant.split("-")[0]]
-                over["eval.il_policy"], parents = art, {"il-policy": art}
+                over["eval.il_policy"], parents = art, {IL_POLICY: art}
             else:
                 skill = sac_robot if variant == "sac-robot" else policy
-                over["eval.policy"], parents = skill, dict(policy=skill)
+                over["eval.policy"], parents = skill, {POLICY: skill}
             if variant.endswith("-v"):
                 over["eval.vision"] = vision
-                parents["vision"] = vision
-            p.run(Step(f"eval {variant} {split}", "evaluate", "results", EVAL, over, parents))
+                parents[VISION] = vision
+            p.run(Step(f"eval {variant} {split}", "evaluate", RESULTS, EVAL, over, parents))
     if cfg.pipeline.report:
         importlib.import_module("decoup.stages.report").run(cfg)
     Console().print(f"pipeline: {len(p.ran)} steps run, {len(p.skipped)} up to date")

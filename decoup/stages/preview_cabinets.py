@@ -9,7 +9,7 @@ from PIL import Image, ImageDraw
 from rich.console import Console
 
 from decoup import config, threads
-from decoup.artifacts import ArtifactStore
+from decoup.artifacts import PREVIEW, ArtifactStore
 from decoup.progress import progress
 from decoup.sim import catalog
 from decoup.sim.env import make_env
@@ -29,6 +29,11 @@ def frame_camera(env, spec) -> None:
     pose = sapien_utils.look_at(eye=eye.tolist(), target=target.tolist())
     cam = env.unwrapped._human_render_cameras["render_camera"]
     cam.camera.set_local_pose(sapien.Pose(pose.raw_pose[0, :3].numpy(), pose.raw_pose[0, 3:].numpy()))
+
+
+def check(cfg) -> None:
+    """Everything that can fail before the simulation starts: the cabinets exist."""
+    catalog.select(cfg.cabinets)
 
 
 def run(cfg) -> int:
@@ -66,7 +71,7 @@ def run(cfg) -> int:
         sheet.paste(img.resize((size, size)), (x, y))
         draw.text((x + 4, y + size + 8), label, fill="black")
     store = ArtifactStore(config.outputs_dir(cfg))
-    with store.write("cabinet-preview", schema_version=SCHEMA_VERSION, config=config.to_dict(cfg)) as w:
+    with store.write(PREVIEW, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg)) as w:
         sheet.save(w.dir / "contact_sheet.png")
         w.metrics.update(cabinets=[s.id for s in specs])
     Console().print(f"contact sheet: {store.root / 'cabinet-preview' / w.run_id / 'contact_sheet.png'}")

@@ -3,7 +3,8 @@
 Reads every `results` artifact (of each measurement the newest wins: later runs supersede earlier ones; the skill's
 training seed, recipe, training-set size and split come from the skill's own artifact, so re-evaluating one skill
 never adds a training seed; oracle results get their own table) and the newest `policy` artifact of each agent,
-and publishes a `report` artifact: report.md and the PNGs it links. A section whose inputs are missing says which command produces them; every number is traced to its artifact.
+and publishes a `report` artifact: report.md and the PNGs it links. A section whose inputs are missing says which
+command produces them; every number is traced to its artifact.
 """
 
 from __future__ import annotations
@@ -21,15 +22,14 @@ from rich.console import Console
 from rich.table import Table
 
 from decoup import config
-from decoup.artifacts import Artifact, ArtifactStore
+from decoup.artifacts import DATASET, IL_POLICY, POLICY, REPORT, RESULTS, Artifact, ArtifactStore
 from decoup.errors import UserError
 from decoup.sim.joints import ARM_JOINTS
 from decoup.stats import mean_ci95, wilson
+from decoup.variants import IL_VARIANTS, TRACKED, TRUE_STATE_SKILL, VARIANTS, VISION_VARIANTS
 
-KIND = "report"
+KIND = REPORT
 SCHEMA_VERSION = 1
-VARIANTS = ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot", "bc-robot", "bcq-robot"]
-TRACKED = ("robot-s", "robot-v")  # the variants that reach the robot through a whole-body controller
 CONTROLLERS = ["qp", "qp_uniform", "ik"]
 SPLITS = ["train", "val", "test"]
 AGENTS = {"floating_gripper": "floating gripper (ours)", "mobile_panda": "mobile Panda (SAC-robot)"}
@@ -70,7 +70,7 @@ class Result:
     seed: int | None = None  # the skill's training seed (None for the oracle)
     recipe: str = ""  # the preset the skill was trained with (quick: ours, paper: the paper's)
     pooled: tuple[Result, ...] = ()  # a cell pooled over training seeds: its members
-    # Evaluation settings off their defaults (e.g. robot.track=reached, eval.open_margin=0): an experiment, kept
+    # Evaluation settings off their defaults (e.g. controller.track=reached, eval.open_margin=0): an experiment, kept
     # out of the main tables and never grouped with the default runs.
     changed: tuple[tuple[str, object], ...] = ()
 
@@ -109,13 +109,15 @@ def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, 
     art = store.resolve(kind, ref, verify=False)
     cfg = art.manifest["config"]
     cabinets = cfg["cabinets"]
-    if kind == "il-policy":
-        cabinets = store.resolve("dataset", art.manifest["parents"]["dataset"], verify=False).manifest["config"]["cabinets"]
+    if kind == IL_POLICY:
+        cabinets = store.resolve(DATASET, art.manifest["parents"]["dataset"],
+                                 verify=False).manifest["config"]["cabinets"]
     return int(cfg["seed"]), str(cfg.get("preset_name", "")), int(cabinets["train_size"]), int(cabinets["split_id"])
 
 
 # Evaluation settings that define an experiment when off their default, and the variants that read them.
-SETTINGS = {"robot.track": TRACKED, "eval.open_margin": ("ee-v", "robot-v")}
+SETTINGS = {"controller.track": TRACKED, "eval.open_margin": VISION_VARIANTS,
+            "eval.handle_offset": TRUE_STATE_SKILL, "eval.handle_noise": TRUE_STATE_SKILL}
 
 
 @functools.lru_cache(maxsize=1)
@@ -142,7 +144,7 @@ def _result(art: Artifact, store: ArtifactStore) -> Result:
                changed=_changed(art.manifest.get("config", {}), info["variant"]))
     if not r.learned:
         return r
-    kind = "il-policy" if r.variant in ("bc-robot", "bcq-robot") else "policy"
+    kind = IL_POLICY if r.variant in IL_VARIANTS else POLICY
     seed, recipe, train_size, split_id = _trained(store, kind, r.skill)
     return replace(r, seed=seed, recipe=recipe, train_size=train_size, split_id=split_id)
 
@@ -151,7 +153,7 @@ def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
     """The newest result of each group, and one note per artifact that could not be read."""
     newest: dict[tuple, Result] = {}
     skipped = []
-    for art in store.list("results"):  # oldest first, so a later run replaces an earlier one
+    for art in store.list(RESULTS):  # oldest first, so a later run replaces an earlier one
         try:
             r = _result(art, store)
         except (OSError, ValueError, KeyError, TypeError, UserError) as exc:
@@ -285,7 +287,8 @@ def section_table_i(header: list[str], rows: list[list[str]]) -> list[str]:
     out = ["## Table I: success rate and episode length", ""]
     if not rows:
         return out + ["No results of a learned skill on the fixed split (split 0) with 15 training cabinets: run "
-                      "`decoup eval --split train` and `decoup eval --split test` (add `--agent robot` for robot-s).", ""]
+                      "`decoup eval --split train` and `decoup eval --split test` (add `--agent robot` for "
+                      "robot-s).", ""]
     return out + ["Success with its 95% interval: across training seeds (t) where several skills were trained, else "
                   "Wilson across episodes; n: skills x episodes. Length: mean ± t-interval across training seeds, "
                   "else across evaluation seeds. Recipe: `quick` is ours (demonstrations, relative features), `paper` "
@@ -419,10 +422,12 @@ def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
     if not free:
         lines += ["No robot-s results: run `decoup eval --agent robot --controller qp` (and qp_uniform, ik).", ""]
     else:
-        header, rows = _ablation_rows(free, prov, "controllers", [(str(c), find(free, controller=c)) for c in controllers])
+        header, rows = _ablation_rows(free, prov, "controllers",
+                                      [(str(c), find(free, controller=c)) for c in controllers])
         lines += md_table(["controller", *header], rows)
         if len(controllers) < 2:
-            lines += ["Only one controller evaluated: add `decoup eval --agent robot --controller qp_uniform` (or ik).", ""]
+            lines += ["Only one controller evaluated: add `decoup eval --agent robot --controller qp_uniform` "
+                      "(or ik).", ""]
     locked = sorted({r.locked for r in pool if r.locked})
     lines += ["### robot-s with locked joints", ""]
     if not locked:
@@ -481,7 +486,8 @@ def section_joint_velocities(results: list[Result], out: Path, prov: Provenance,
     if not traces:
         return lines + ["No joint-velocity traces (traces.npz) in robot-s (qp) or sac-robot results: rerun `decoup "
                         "eval --agent robot` with traces recorded.", ""]
-    joint_velocities(traces, out / "joint_velocities.png", vel_limit, [j.removeprefix("right_panda_") for j in ARM_JOINTS])
+    joint_velocities(traces, out / "joint_velocities.png", vel_limit,
+                     [j.removeprefix("right_panda_") for j in ARM_JOINTS])
     rows = []
     for label, t in traces.items():
         speed = np.abs(t["qdot"][:, ARM])
@@ -531,12 +537,18 @@ def build(results: list[Result], policies: dict[str, Artifact], skipped: list[st
     return "\n".join(lines), header, rows, prov
 
 
-def run(cfg) -> int:
+def check(cfg) -> None:
+    """There are results to report."""
     store = ArtifactStore(config.outputs_dir(cfg))
-    if not store.list("results"):
+    if not store.list(RESULTS):
         raise UserError(f"no results artifacts under {store.root / 'results'}", "run decoup eval first")
+
+
+def run(cfg) -> int:
+    check(cfg)
+    store = ArtifactStore(config.outputs_dir(cfg))
     results, skipped = load_results(store)
-    policies = {a.manifest.get("agent", "floating_gripper"): a for a in store.list("policy")}  # newest of each agent
+    policies = {a.manifest.get("agent", "floating_gripper"): a for a in store.list(POLICY)}  # newest of each agent
     # Figures go to a scratch folder first: the artifact's parents must be known when it is opened.
     with tempfile.TemporaryDirectory() as scratch:
         text, header, rows, prov = build(results, policies, skipped, store.root, Path(scratch),

@@ -26,7 +26,7 @@ import torch
 from rich.console import Console
 
 from decoup import config
-from decoup.artifacts import ArtifactStore, torch_save_atomic
+from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
 from decoup.checkpoint import Checkpointer
 from decoup.errors import UserError
 from decoup.il import policy as il_policy
@@ -40,13 +40,9 @@ from decoup.sim.state import ROBOT_LAYOUT
 TRAINING_KEYS = ("seed", "device", "il")  # with the dataset's id: what changes a training run
 
 
-def load_demos(store: ArtifactStore, ref: str) -> dict:
-    """A demonstration dataset as tensors, as recorded (cached): pts [N, 1200, 9] (world frame), state
-    [N, ROBOT_LAYOUT.dim], action [N, 13], reward [N], terminated [N], next [N] (index of the next frame of the
-    episode; itself when terminated; -1 when the episode was cut there), episode [N]."""
-    from decoup.stages.collect import KIND as DATASET
+def dataset(store: ArtifactStore, ref: str):
+    """A demonstration dataset artifact that this training can read."""
     from decoup.stages.collect import SCHEMA_VERSION as DATASET_SCHEMA
-    from decoup.viz.mcap_io import read_frames
 
     art = store.resolve(DATASET, ref, schema_version=DATASET_SCHEMA)
     if not art.manifest.get("demos"):
@@ -56,6 +52,16 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
         raise UserError(f"incompatible dataset {art.id}: robot_state_layout is "
                         f"{art.manifest.get('robot_state_layout')!r}, expected {ROBOT_LAYOUT.version!r}",
                         "rerun 'decoup collect --demos true' with this version of decoup")
+    return art
+
+
+def load_demos(store: ArtifactStore, ref: str) -> dict:
+    """A demonstration dataset as tensors, as recorded (cached): pts [N, 1200, 9] (world frame), state
+    [N, ROBOT_LAYOUT.dim], action [N, 13], reward [N], terminated [N], next [N] (index of the next frame of the
+    episode; itself when terminated; -1 when the episode was cut there), episode [N]."""
+    from decoup.viz.mcap_io import read_frames
+
+    art = dataset(store, ref)
     key = hashlib.sha256(json.dumps(["v2", art.manifest["files"]], sort_keys=True).encode()).hexdigest()[:16]
     cache = store.root / "cache" / f"il-{key}.pt"
     if cache.exists():
@@ -78,7 +84,8 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
     nxt = np.where(term, np.arange(n), np.where(follows, np.arange(n) + 1, -1))
     data = dict(pts=torch.as_tensor(np.stack(pts), dtype=torch.float32),
                 state=torch.as_tensor(np.stack(state), dtype=torch.float32), action=torch.as_tensor(np.stack(action)),
-                reward=torch.as_tensor(reward, dtype=torch.float32), terminated=torch.as_tensor(term, dtype=torch.float32),
+                reward=torch.as_tensor(reward, dtype=torch.float32),
+                terminated=torch.as_tensor(term, dtype=torch.float32),
                 next=torch.as_tensor(nxt), episode=torch.as_tensor(ep))
     cache.parent.mkdir(parents=True, exist_ok=True)
     torch_save_atomic(data, cache)
@@ -205,7 +212,7 @@ class Trainer:
         cfg = self.cfg
         spec = il_policy.spec(cfg.il)
         with store.write(il_policy.KIND, schema_version=il_policy.SCHEMA_VERSION, config=config.to_dict(cfg),
-                         parents={"dataset": self.data["dataset"]}) as w:
+                         parents={DATASET: self.data["dataset"]}) as w:
             torch.save(dict(spec=spec, state_dict={k: v.cpu() for k, v in self.model.state_dict().items()}),
                        w.dir / il_policy.FILE)
             with open(w.dir / "metrics.csv", "w", newline="") as f:
@@ -225,14 +232,23 @@ class Trainer:
         return w.run_id
 
 
+def check(cfg) -> list[str]:
+    """Everything that can fail before training: the dataset exists, is intact, holds demonstrations of training
+    cabinets only. The cabinet ids it trains on."""
+
+    store = ArtifactStore(config.outputs_dir(cfg))
+    # Held-out cabinets first: that is the mistake to name, whatever else is wrong with the dataset.
+    trained_on = catalog.training_data(store.resolve(DATASET, cfg.il.dataset, verify=False), "train-il",
+                                       "il.dataset")
+    dataset(store, cfg.il.dataset)
+    return trained_on
+
+
 def run(cfg) -> int:
+    trained_on = check(cfg)
     console = Console(stderr=True)
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
-    from decoup.stages.collect import KIND as DATASET
-
-    trained_on = catalog.training_data(store.resolve(DATASET, cfg.il.dataset, verify=False), "train-il",
-                                       "il.dataset")
     data = load_demos(store, cfg.il.dataset) | {"trained_on": trained_on}
     work = work_dir(cfg, data["dataset"])
     with claim(work, "train-il"):

@@ -27,33 +27,34 @@ from decoup.artifacts import ArtifactStore
 from decoup.checkpoint import Checkpointer
 from decoup.processes import claim
 from decoup.progress import progress
-from decoup.rl import demos, evaluate, sac
+from decoup.rl import demos, monitor, sac
 from decoup.rl.policy import KIND, SCHEMA_VERSION
 from decoup.sim import catalog
+from decoup.sim.env import ROBOT_UIDS
 from decoup.sim.state import LAYOUTS
 from decoup.threads import LEARNER_THREADS, SIM_THREADS, torch_threads
 from decoup.viz.plots import learning_curve
 
-AGENT_UIDS = {"floating_gripper": "decoup_floating_gripper", "mobile_panda": "decoup_mobile_panda"}
 LOG_FIELDS = ["env_steps", "updates", "episodes", "wall_s", "train_success", "train_return", "eval_success",
               "eval_return", "eval_length", "alpha", "loss_actor", "loss_qvalue", "env_steps_per_s", "updates_per_s"]
 
 
 UPDATE_CHUNK = 64  # updates whose batches are sampled in one call (~4 MB of batch at the default sizes)
-TRAINING_KEYS = ("seed", "device", "cabinets", "robot", "sim", "rl")  # what changes a training run
+TRAINING_KEYS = ("seed", "device", "cabinets", "robot", "sim", "rl")  # what changes the skill's training
+# SAC-robot's demonstrations move the robot: the robot tracks the oracle as the controller section says.
+ROBOT_TRAINING_KEYS = (*TRAINING_KEYS, "controller")
 UNREAD = ("robot.camera",)  # in those sections but unread: training observes state and renders nothing
-SKILL_UNREAD = (*UNREAD, "robot.track")  # no robot tracks the floating gripper while it trains (SAC-robot's demos do)
 
 
-def unread(cfg) -> tuple[str, ...]:
-    return SKILL_UNREAD if cfg.rl.agent == "floating_gripper" else UNREAD
+def training_keys(cfg) -> tuple[str, ...]:
+    return TRAINING_KEYS if cfg.rl.agent == "floating_gripper" else ROBOT_TRAINING_KEYS
 
 
 def run_key(cfg) -> str:
     """Runs whose training configuration matches share checkpoints, whatever their step budget, resume flag or
     the settings of other stages."""
-    drop = ("rl.total_steps", "robot.locked_joints", *unread(cfg))
-    return config.digest(config.key_sections(cfg, TRAINING_KEYS, drop=drop))
+    drop = ("rl.total_steps", "robot.locked_joints", *UNREAD)
+    return config.digest(config.key_sections(cfg, training_keys(cfg), drop=drop))
 
 
 def updates_due(cfg, env_steps: int, demo_steps: int = 0) -> int:
@@ -146,8 +147,8 @@ class Trainer:
             else:  # SAC-robot: the same oracle, performed by the robot through the whole-body QP
                 label, record = "oracle demos via QP", functools.partial(demos.record_robot, cabinets=self.specs)
             task = bar.add_task(label, total=n, status="")
-            data = record(self.eval_env, episodes=n, seed=seeds.demonstrations(cfg.seed), max_steps=cfg.sim.max_episode_steps,
-                          on_episode=lambda: bar.advance(task))
+            data = record(self.eval_env, episodes=n, seed=seeds.demonstrations(cfg.seed),
+                          max_steps=cfg.sim.max_episode_steps, on_episode=lambda: bar.advance(task))
         self.demos = sac.make_demo_buffer(data.numel())
         self.demos.extend(data)
         self.counters["env_steps"] += data.numel()
@@ -192,9 +193,9 @@ class Trainer:
 
     def evaluate(self, rates: dict) -> None:
         with torch_threads(SIM_THREADS):
-            eps = evaluate.run_episodes(self.eval_env, self.actor, self.cfg.rl.eval_episodes,
+            eps = monitor.run_episodes(self.eval_env, self.actor, self.cfg.rl.eval_episodes,
                                         seed=seeds.monitoring(self.cfg.seed), max_steps=self.cfg.sim.max_episode_steps)
-        ev = evaluate.summarize(eps)
+        ev = monitor.summarize(eps)
         mean = lambda xs: float(np.mean(xs[-50:])) if xs else float("nan")  # noqa: E731
         c = self.counters
         self.rows.append(dict(
@@ -218,7 +219,8 @@ class Trainer:
         train_env = sac.make_train_env(cfg, self.specs)
         n_envs = train_env.batch_size[0] if len(train_env.batch_size) else 1
         collector = sac.make_collector(cfg, train_env, self.actor, total_frames=remaining,
-                                       random_frames=max(0, cfg.rl.warmup_steps - c["env_steps"] + c.get("demo_steps", 0)))
+                                       random_frames=max(0, cfg.rl.warmup_steps - c["env_steps"] +
+                                                         c.get("demo_steps", 0)))
         ep_ret = torch.zeros(n_envs)
         t0, steps0, updates0, wall0 = time.time(), c["env_steps"], c["updates"], c["wall_s"]
         try:
@@ -276,9 +278,14 @@ class Trainer:
         return w.run_id
 
 
-def run(cfg) -> int:
+def check(cfg) -> None:
+    """Everything that can fail before the simulation starts: the cabinets exist and are training cabinets."""
     catalog.require_train(cfg.cabinets, [s.id for s in catalog.select(cfg.cabinets)], "train-rl",
                           "train on --split train (val is for choosing settings, test for reporting)")
+
+
+def run(cfg) -> int:
+    check(cfg)
     console = Console(stderr=True)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
@@ -305,11 +312,21 @@ def _train(cfg, store, work, console) -> int:
         trainer.train()
     finally:
         trainer.eval_env.close()
-    run_id = trainer.publish(store, LAYOUTS[AGENT_UIDS[cfg.rl.agent]])
+    run_id = trainer.publish(store, LAYOUTS[ROBOT_UIDS[cfg.rl.agent]])
     final = trainer.rows[-1] if trainer.rows else {}
     Console().print(f"policy: {store.root / KIND / run_id}  (env steps {trainer.counters['env_steps']}, updates "
                     f"{trainer.counters['updates']}, eval success {final.get('eval_success', float('nan')):.2f})")
     return 0
+
+
+# A replay-buffer transition on disk: 612 B for the floating gripper's state (BENCHMARKS.md, checkpoints), with
+# room for SAC-robot's longer observation.
+TRANSITION_BYTES = 1024
+
+
+def disk_needed(cfg) -> int:
+    """A checkpoint at the end of the run holds every transition, and the previous one lives until it is written."""
+    return 2 * cfg.rl.total_steps * TRANSITION_BYTES + 20_000_000
 
 
 def work_dir(cfg) -> Path:

@@ -22,25 +22,28 @@ import torch
 from rich.console import Console
 
 from decoup import config
-from decoup.artifacts import ArtifactStore, torch_save_atomic
+from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
 from decoup.progress import progress
 from decoup.sim import catalog
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
+from decoup.vision.artifact import KIND, SCHEMA_VERSION
 from decoup.vision.estimator import SIZES, field_slices, predict_fields
 from decoup.vision.pointnet import HANDLE, Ensemble, anchor, nearest, strided
 
-KIND = "vision"
-SCHEMA_VERSION = 3  # 2: clouds anchored, positions predicted relative to the anchor; 3: ensembles name their
-# fields and crop, and an optional handle ensemble
+
+def dataset(store: ArtifactStore, ref: str):
+    """A dataset artifact that this vision training can read."""
+    from decoup.stages.collect import SCHEMA_VERSION as DATASET_SCHEMA
+
+    return store.resolve(DATASET, ref, schema_version=DATASET_SCHEMA, expect={"state_layout": LAYOUT.version})
 
 
 def load_frames(store: ArtifactStore, ref: str) -> dict:
-    """Decode a dataset artifact into tensors (cached): pts [N, 1200, 9], static [N, 22], dynamic [N, 15], episode [N]."""
-    from decoup.stages.collect import KIND as DATASET
-    from decoup.stages.collect import SCHEMA_VERSION as DATASET_SCHEMA
+    """Decode a dataset artifact into tensors (cached): pts [N, 1200, 9], static [N, 22], dynamic [N, 15],
+    episode [N]."""
     from decoup.viz.mcap_io import read_frames
 
-    art = store.resolve(DATASET, ref, schema_version=DATASET_SCHEMA, expect={"state_layout": LAYOUT.version})
+    art = dataset(store, ref)
     key = hashlib.sha256(json.dumps(art.manifest["files"], sort_keys=True).encode()).hexdigest()[:16]
     cache = store.root / "cache" / f"vision-{key}.pt"
     if cache.exists():
@@ -173,21 +176,33 @@ def held_out_metrics(ensembles: dict, hx: torch.Tensor, hy: torch.Tensor) -> dic
     if seen.any():
         base = (anchor(hx[seen]) - hy[seen][:, hp][:, :3]).norm(dim=1) * 100
         pos = dynamic_errors(mean[seen], hy[seen])["handle_pos_err_cm_median"]
-        out["handle_seen"] = dict(handle_pos_err_cm_median=pos, handle_points_centroid_err_cm_median=float(base.median()))
+        out["handle_seen"] = dict(handle_pos_err_cm_median=pos,
+                                  handle_points_centroid_err_cm_median=float(base.median()))
     out["members"] = [dynamic_errors(members[m], hy) for m in range(members.shape[0])]
     out["handle_pos_spread_cm"] = float(spread[:, hp][:, :3].norm(dim=1).mean() * 100)
     return out
 
 
+def check(cfg) -> list[str]:
+    """Everything that can fail before training: the datasets exist, are intact and current, and the training one
+    holds training cabinets only. The cabinet ids it trains on."""
+
+    store = ArtifactStore(config.outputs_dir(cfg))
+    # Held-out cabinets first: that is the mistake to name, whatever else is wrong with the dataset.
+    trained_on = catalog.training_data(store.resolve(DATASET, cfg.vision.dataset, verify=False), "train-vision",
+                                       "vision.dataset")
+    dataset(store, cfg.vision.dataset)
+    if cfg.vision.heldout_dataset:
+        dataset(store, cfg.vision.heldout_dataset)
+    return trained_on
+
+
 def run(cfg) -> int:
     from decoup.viz.plots import loss_curves
 
+    trained_on = check(cfg)
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
-    from decoup.stages.collect import KIND as DATASET
-
-    trained_on = catalog.training_data(store.resolve(DATASET, cfg.vision.dataset, verify=False), "train-vision",
-                                       "vision.dataset")
     data = load_frames(store, cfg.vision.dataset)
     x, episodes = data["pts"], data["episode"]
     eps = torch.unique(episodes)
@@ -218,7 +233,7 @@ def run(cfg) -> int:
     metrics = dict(frames=len(x), train_frames=len(tr_idx), held_out=held_name, held_out_frames=len(hx))
     if len(hx):
         metrics |= held_out_metrics(ensembles, hx, hy)
-    parents = {"dataset": data["dataset"]}
+    parents = {DATASET: data["dataset"]}
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
         for name, ens in ensembles.items():
             torch.save(dict(state_dict=ens.state_dict(), fields=list(ens.fields), crop=ens.crop, points=ens.points,
@@ -236,31 +251,3 @@ def run(cfg) -> int:
                     f"median {e.get('handle_pos_err_cm_median', float('nan')):.2f} cm, opening "
                     f"{e.get('opening_err_cm_median', float('nan')):.2f} cm)")
     return 0
-
-
-def load(store: ArtifactStore, ref: str = "latest", layout: str = LAYOUT.version) -> dict[str, Ensemble]:
-    """The ensembles of a vision artifact by name; refused when it predicts another state layout."""
-    return _load(_resolve(store, ref, layout))
-
-
-def estimator(store: ArtifactStore, ref: str = "latest", open_margin: float = 0.0):
-    """A StateEstimator for a vision artifact (its ensembles, and the opening direction it recorded)."""
-    from decoup.vision.estimator import StateEstimator
-
-    art = _resolve(store, ref, LAYOUT.version)
-    return StateEstimator(_load(art), open_axis=art.manifest.get("open_axis"), open_margin=open_margin)
-
-
-def _resolve(store: ArtifactStore, ref: str, layout: str):
-    return store.resolve(KIND, ref, schema_version=SCHEMA_VERSION, expect={"state_layout": layout})
-
-
-def _load(art) -> dict[str, Ensemble]:
-    out = {}
-    for name in art.manifest["ensembles"]:
-        blob = art.torch_load(f"{name}.pt")
-        ens = Ensemble(blob["members"], blob["out_dim"], tuple(blob["width"]), positions=tuple(blob["positions"]),
-                       fields=tuple(blob["fields"]), crop=blob["crop"], points=blob.get("points", 0))
-        ens.load_state_dict(blob["state_dict"])
-        out[name] = ens
-    return out

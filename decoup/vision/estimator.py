@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import torch
 
 from decoup.sim.state import LAYOUT
@@ -107,6 +108,17 @@ class StateEstimator:
         """A new episode: the next cloud estimates the static state again."""
         self.last = self.static_est = self.handle_ref = None
         self.static_saw_handle = False
+
+    def episode_errors(self) -> dict[str, float]:
+        """An episode's figures, then cleared for the next: the median per-step inference time (ms) and the median
+        over its steps of the handle position, opening and travel errors (cm)."""
+        err = np.asarray(self.errors, dtype=float).reshape(-1, 3)
+        out = dict(vision_infer_ms=float(np.median(self.infer_s) * 1e3) if self.infer_s else float("nan"))
+        for k, name in enumerate(("vision_handle_err_cm", "vision_opening_err_cm", "vision_travel_err_cm")):
+            out[name] = float(np.median(err[:, k])) if len(err) else float("nan")
+        self.infer_s.clear()
+        self.errors.clear()
+        return out
 
     def _track_handle(self, est: dict[str, torch.Tensor], seen: torch.Tensor, axis: torch.Tensor) -> None:
         """The handle moves only with the drawer, along its axis. Where a cloud shows no handle point (the hand

@@ -62,7 +62,8 @@ def _list(folder: Path) -> int:
     files = sorted(f for f in folder.rglob("*") if f.suffix in SUFFIXES and f.is_file())
     if not files:
         raise UserError(f"no .rrd or .mcap recordings under {folder}",
-                        "pass a recording or a folder holding some (an eval results artifact keeps them in recordings/)")
+                        "pass a recording or a folder holding some (an eval results artifact keeps them in "
+                        "recordings/)")
     for f in files:
         print(f"{f.relative_to(folder)}  {f.stat().st_size / 1e6:.2f} MB")
     first = next((f for f in files if f.suffix == ".rrd"), files[0])

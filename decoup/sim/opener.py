@@ -76,22 +76,3 @@ class Oracle:
         jv = FG.joint_velocity_for_twist(qpos, v_hand, w)
         finger = torch.where((ph >= 2)[:, None], torch.full_like(v[:, :1], -0.01), torch.full_like(v[:, :1], 0.04))
         return FG.normalize_action(jv, finger)
-
-
-def run_episode(env, oracle: Oracle, seed: int | None = None, options: dict | None = None) -> dict:
-    """One oracle episode; returns success, length, return and the per-step stage and reward traces."""
-    obs, info = env.reset(seed=seed, options=options)
-    oracle.reset()
-    rewards, stages = [], []
-    success, length = False, 0
-    for t in range(env.unwrapped.spec.max_episode_steps or 200):
-        obs, r, term, trunc, info = env.step(oracle.act())
-        rewards.append(float(r[0]))
-        stages.append(int(info["stage"][0]))
-        length = t + 1
-        if bool(info["success"][0]):
-            success = True
-        if bool(term[0]) or bool(trunc[0]):
-            break
-    return dict(success=success, length=length, ret=sum(rewards), rewards=rewards, stages=stages,
-                opening=float(info["opening_frac"][0]))
