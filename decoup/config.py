@@ -24,14 +24,37 @@ CONF_DIR = Path(os.environ.get("DECOUP_CONF", Path(__file__).resolve().parent.pa
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
+def option(default=None, help: str = "", *, factory=None):
+    """A configuration key with its one description: `--help` of the command that has a flag for it shows it."""
+    if factory is not None:
+        return field(default_factory=factory, metadata={"help": help})
+    return field(default=default, metadata={"help": help})
+
+
+PRESET_HELP = "smoke (seconds, tests) | quick (ours, the default) | paper (the paper's recipe and budgets)"
+
+
+def describe(key: str) -> str:
+    """The description of a dotted key (`option(help=...)`)."""
+    import dataclasses
+
+    if key == "preset":
+        return PRESET_HELP
+    node = Config
+    *path, name = key.split(".")
+    for part in path:
+        node = next(f for f in dataclasses.fields(node) if f.name == part).default_factory
+    return next(f for f in dataclasses.fields(node) if f.name == name).metadata.get("help", "")
+
+
 @dataclass
 class CabinetsConfig:
-    source: str = "procedural"  # procedural | partnet
+    source: str = option("procedural", "procedural (the embedded default) | partnet")
     catalog: str = "default"  # committed catalog data/cabinets/<catalog>.json (procedural source)
-    root: str | None = None  # partnet: the folder holding dataset/<id>/mobility*.urdf
-    split: str = "train"  # train | val (tuning) | test (reporting only) | all
-    split_id: int = 0  # 0: the fixed split; 1-3: the random splits of the paper's Table II
-    train_size: int = 15  # how many of the split's training cabinets are used: 5 | 10 | 15
+    root: str | None = option(None, "PartNet-Mobility folder holding dataset/<id>/mobility.urdf")
+    split: str = option("train", "cabinet split: train | val (tuning) | test (reporting only) | all")
+    split_id: int = option(0, "0: the fixed split; 1-3: the paper's random splits (Table II)")
+    train_size: int = option(15, "training cabinets used: 5 | 10 | 15")
     ids: list[str] = field(default_factory=list)  # explicit cabinet ids; overrides split when set
     n: int = 25  # size of a generated family (decoup cabinets list/preview with source=procedural)
     family_seed: int = 0  # seed of a generated family; catalog=generated uses n and family_seed
@@ -56,6 +79,9 @@ class RobotConfig:
     # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit); empty = the
     # drive the skill trained with (rl.floating_drive).
     reference_drive: list[float] = field(default_factory=list)
+    # holonomic: the base slides in any direction and turns (the paper's mobile Panda) | diff_drive: it moves along
+    # its heading and turns, like a base on two wheels (a hard constraint in the whole-body QP)
+    base: str = "holonomic"
 
 
 @dataclass
@@ -63,7 +89,7 @@ class ControllerConfig:
     """How the robot follows the floating gripper, wherever it does (eval, collect, SAC-robot's demonstrations):
     read by `decoup/rollout.py` only."""
 
-    kind: str = "qp"  # qp (the paper) | qp_uniform (C = I, no look-ahead) | ik (plain velocity IK)
+    kind: str = option("qp", "qp (the paper) | qp_uniform | ik")
     lookahead_k: int = 10  # steps the skill is rolled ahead to decide the joint weighting
     omega1: float = 20.0  # the weight of the joints that should not move (the base when the arm alone reaches)
     omega2: float = 0.1  # the weight of the joints that should
@@ -100,8 +126,9 @@ class OracleConfig:
 class RLConfig:
     """SAC on the floating gripper (agent=mobile_panda: the SAC-robot baseline)."""
 
-    agent: str = "floating_gripper"  # floating_gripper | mobile_panda
-    total_steps: int = 50_000  # env steps, summed over workers
+    agent: str = option("floating_gripper",
+                        "floating_gripper (the paper's skill) | mobile_panda (the SAC-robot baseline)")
+    total_steps: int = option(60_000, "env steps to train for")
     warmup_steps: int = 5_000  # uniformly random actions before learning starts
     frames_per_batch: int = 100  # env steps collected between update phases
     utd: float = 0.5  # gradient updates per env step
@@ -119,9 +146,9 @@ class RLConfig:
     # Beyond the paper: scripted-oracle episodes kept in a second buffer; each batch draws demo_ratio from it
     # (RLPD's symmetric sampling). Their env steps count toward total_steps. 0 = the paper's pure SAC. For
     # SAC-robot (rl.agent=mobile_panda) the robot performs the oracle through the whole-body QP (decoup/rl/demos.py).
-    demo_episodes: int = 0
+    demo_episodes: int = 100
     demo_ratio: float = 0.5
-    critic_layer_norm: bool = False  # LayerNorm in the Q networks (RLPD: curbs over-estimation off the data)
+    critic_layer_norm: bool = True  # LayerNorm in the Q networks (RLPD: curbs over-estimation off the data)
     relative_features: bool = True  # append handle-to-finger vectors to the networks' input (decoup/rl/features.py)
     # Beyond the paper: noise on the handle positions the skill observes while it trains (and in its
     # demonstrations), m: an offset drawn per episode and fresh jitter per step, so that the skill expects the
@@ -139,17 +166,17 @@ class RLConfig:
     workers: int = 1  # CPU simulation processes (on 2 cores one is faster: see BENCHMARKS.md)
     eval_every: int = 10_000
     eval_episodes: int = 10
-    checkpoint_every: int = 10_000
+    checkpoint_every: int = 5_000
 
 
 @dataclass
 class EvalConfig:
     """`decoup eval`: a skill (policy artifact or the oracle) on the floating gripper (ee) or the robot."""
 
-    agent: str = "robot"  # ee (the floating gripper itself) | robot (the mobile Panda tracking it)
-    state: str = "truth"  # truth: ground-truth object state | vision: s_o from the PointNet ensembles (ee-v, robot-v)
-    policy: str = "latest"  # a policy artifact: run id, path or latest; or "oracle" (the scripted opener)
-    vision: str = "latest"  # the vision artifact for state=vision
+    agent: str = option("robot", "ee (the floating gripper) | robot (the mobile Panda tracking it)")
+    state: str = option("truth", "truth (ground-truth object state) | vision (s_o from the PointNet ensembles)")
+    policy: str = option("latest", "policy artifact: run id, path, latest; or oracle")
+    vision: str = option("latest", "vision artifact for --state vision: run id, path, latest")
     # state=vision: the estimated travel is raised to at least the estimated opening plus this (m). The travel is
     # hidden while the drawer is closed (the ensemble guesses near the training drawers' travel), and a skill that
     # thinks the drawer fully open stops pulling; the joint limit stops it instead. Chosen on val (BENCHMARKS.md).
@@ -160,35 +187,35 @@ class EvalConfig:
     handle_offset: list[float] = field(default_factory=list)
     handle_noise: float = 0.0
     # an il-policy artifact (run id, path, latest): BC-robot / BCQ-robot drive the robot; policy unused
-    il_policy: str = ""
-    workers: int = 1  # processes; episodes are seeded, so results do not depend on it
-    record: int = 0  # record the first N episodes (seed eval.seeds[0]) as rerun .rrd + MCAP files
+    il_policy: str = option("", "il-policy artifact (BC-robot / BCQ-robot): run id, path, latest")
+    workers: int = option(2, "processes (seeded episodes: same records for any count)")
+    record: int = option(0, "record the first N episodes as rerun .rrd + MCAP")
     seeds: list[int] = field(default_factory=lambda: [0])
-    episodes: int = 10  # per seed; cabinets of the split taken in turn
+    episodes: int = option(10, "episodes per seed")
 
 
 @dataclass
 class CollectConfig:
     """`decoup collect`: the robot follows the floating gripper; frames of point cloud + object state to MCAP."""
 
-    skill: str = "oracle"  # oracle | a policy artifact: run id, path or latest
+    skill: str = option("oracle", "oracle | a policy artifact (run id, path, latest)")
     noise: float = 0.1  # std of Gaussian exploration noise on the skill's normalized actions
-    episodes: int = 20
+    episodes: int = option(60, "episodes to record")
     episodes_per_shard: int = 5
     max_steps: int = 200  # frames per episode at most
-    workers: int = 1  # processes, one shard at a time each
-    demos: bool = False  # also record the robot's applied 13-D action, reward and done per frame (train-il's input)
+    workers: int = option(2, "processes, one shard at a time each")
+    demos: bool = option(False, "true: also record the robot's actions, rewards and dones (for train-il)")
 
 
 @dataclass
 class VisionConfig:
     """`decoup train-vision`: static and dynamic PointNet ensembles (and a handle ensemble on a crop)."""
 
-    dataset: str = "latest"  # the dataset artifact to train on
+    dataset: str = option("latest", "dataset artifact to train on (run id, path, latest)")
     # optional held-out dataset for the metrics (collected with --split val, or test to report)
-    heldout_dataset: str = ""
-    members: int = 3
-    epochs: int = 30
+    heldout_dataset: str = option("", "held-out dataset artifact for the metrics (val cabinets)")
+    members: int = option(3, "PointNets per ensemble")
+    epochs: int = option(15, "training epochs per member (early stopping on validation loss)")
     batch_size: int = 64
     lr: float = 1e-3
     val_fraction: float = 0.2  # of episodes
@@ -211,10 +238,10 @@ class VisionConfig:
 class ILConfig:
     """`decoup train-il`: BC-robot and BCQ-robot, the robot's 13-D action from point cloud + proprioception."""
 
-    algo: str = "bc"  # bc (behaviour cloning, MSE) | bcq (batch-constrained Q-learning)
-    dataset: str = "latest"  # a dataset artifact recorded with collect.demos=true
-    steps: int = 2_000  # gradient steps
-    batch_size: int = 32
+    algo: str = option("bc", "bc (behaviour cloning) | bcq (batch-constrained Q-learning)")
+    dataset: str = option("latest", "demonstration dataset artifact (collect.demos=true): run id, path, latest")
+    steps: int = option(2_000, "gradient steps")
+    batch_size: int = 64
     lr: float = 3e-4
     hidden: list[int] = field(default_factory=lambda: [256, 256])  # MLP heads (policy, VAE, perturbation, Q)
     width: list[int] = field(default_factory=lambda: [64, 128, 256])  # PointNet per-point layers
@@ -241,9 +268,9 @@ class PipelineConfig:
 @dataclass
 class Config:
     preset_name: str = "quick"
-    outputs_dir: str = "outputs"
-    seed: int = 0
-    device: str = "auto"  # auto | cpu | cuda
+    outputs_dir: str = option("outputs", "where artifacts are written (default outputs/)")
+    seed: int = option(0, "random seed")
+    device: str = option("auto", "auto | cpu | cuda")
     cabinets: CabinetsConfig = field(default_factory=CabinetsConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -256,7 +283,8 @@ class Config:
     vision: VisionConfig = field(default_factory=VisionConfig)
     il: ILConfig = field(default_factory=ILConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
-    resume: bool = False  # continue the last checkpoint of a run with the same configuration
+    resume: bool = option(False, "true: continue a killed run of this configuration (its checkpoints, or its "
+                                 "finished shards)")
 
 
 CHOICES = {
@@ -273,6 +301,8 @@ CHOICES = {
     "rl.agent": ("floating_gripper", "mobile_panda"),
     "eval.agent": ("ee", "robot"),
     "eval.state": ("truth", "vision"),
+    "robot.name": ("mobile_panda",),  # the robot that follows the skill (decoup/sim/env.py, ROBOT_UIDS)
+    "robot.base": ("holonomic", "diff_drive"),
     "controller.kind": ("qp", "qp_uniform", "ik"),
     "controller.track": ("commanded", "reached"),
     "il.algo": ("bc", "bcq"),

@@ -53,7 +53,7 @@ def tracker(cfg, float_env, robot_env, driver):
 
     c, joints = cfg.controller, BASE_JOINTS + ARM_JOINTS
     return RobotTracker(float_env, robot_env, driver, c.kind, c.lookahead_k, c.omega1, c.omega2,
-                        locked=[joints.index(j) for j in cfg.robot.locked_joints], track=c.track)
+                        locked=[joints.index(j) for j in cfg.robot.locked_joints], track=c.track, base=cfg.robot.base)
 
 
 class Rollout:
@@ -87,11 +87,11 @@ class Rollout:
         self._own = []
         one = dict(cabinets=specs, num_envs=1)  # the episode loop and the tracker drive single envs
         if body == "direct":
-            self.env = self._make(make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, **one))
+            self.env = self._make(make_env(cfg, agent=cfg.robot.name, obs_mode=obs_mode, **one))
         elif body == "robot":
             self.float_env = self._make(make_env(cfg, floating_drive=reference_drive(cfg, drive), **one))
             self.env = robot_env if robot_env is not None else self._make(
-                make_env(cfg, agent="mobile_panda", obs_mode=obs_mode, **one))
+                make_env(cfg, agent=cfg.robot.name, obs_mode=obs_mode, **one))
         else:
             self.float_env = self.env = self._make(make_env(cfg, obs_mode=obs_mode, floating_drive=drive, **one))
         if body == "direct":

@@ -180,3 +180,14 @@ def test_sigterm_ends_a_run_with_one_line_and_no_traceback(tmp_path, workers, gr
             time.sleep(0.5)
         else:
             pytest.fail("processes of the run's group are still alive 30 s after it ended")
+
+
+def test_every_flag_is_described_once_in_the_configuration():
+    from decoup import config
+    from decoup.cli import main
+
+    flags = [f for name in dir(main) if name.endswith("_FLAGS") for f in getattr(main, name)]
+    assert len(flags) > 25
+    for flag, key in flags:
+        assert config.describe(key).strip(), (flag, key)  # the --help text of the flag
+    assert config.describe("controller.kind") in " ".join(run_cli("eval", "--help").stdout.split())

@@ -149,3 +149,22 @@ def test_fixed_base_ik_reaches_near_and_refuses_far(kin, q_rest):
     far = T.copy()
     far[0, 3] += 1.5
     assert not kin.fixed_base_ik(q_rest, far)[0]
+
+
+def test_a_differential_drive_base_never_slides_sideways():
+    """robot.base=diff_drive: the base moves along its heading (yaw q[2]) and turns; the arm takes the rest."""
+    rng = np.random.default_rng(3)
+    limit = np.r_[1.0, 1.0, 1.5, 0.5, np.full(7, np.pi)]
+    holo, diff = WholeBodyController(limit, "qp"), WholeBodyController(limit, "qp", base="diff_drive")
+    slid = []
+    for _ in range(20):
+        J = rng.normal(size=(6, 11))
+        q = np.r_[0.0, 0.0, rng.uniform(-np.pi, np.pi), np.zeros(8)]
+        xdot = 0.05 * rng.normal(size=6)
+        across = diff.sideways(q)
+        for z in (True, False):
+            res = diff.solve(J, xdot, z, q)
+            assert abs(across @ res.qdot) < 1e-6
+            assert res.feasible and np.allclose(J @ res.qdot, xdot, atol=1e-5)  # 10 joints still reach a twist
+            slid.append(abs(across @ holo.solve(J, xdot, z, q).qdot))
+    assert max(slid) > 1e-3  # the holonomic base does slide: the constraint is what holds the other one

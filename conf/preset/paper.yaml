@@ -19,7 +19,9 @@ rl:
 eval:
   episodes: 100
   seeds: [0, 1, 2]
+  workers: 1
 collect:
+  workers: 1
   episodes: 1000
   episodes_per_shard: 20
 vision:

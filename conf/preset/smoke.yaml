@@ -16,10 +16,14 @@ rl:
   eval_every: 150
   eval_episodes: 1
   checkpoint_every: 100
+  demo_episodes: 0
+  critic_layer_norm: false
 eval:
   episodes: 1
   seeds: [0]
+  workers: 1
 collect:
+  workers: 1
   episodes: 2
   episodes_per_shard: 1
   max_steps: 6

@@ -30,20 +30,21 @@ class OneLineParser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-# A command's flags: (flag, config key, help). The value is passed as the override `key=value`.
-Flag = tuple[str, str, str]
+# A command's flags: (flag, config key); the key's description (decoup/config.py) is the flag's help. The value is
+# passed as the override `key=value`.
+Flag = tuple[str, str]
 
 CABINET_FLAGS: list[Flag] = [
-    ("--split", "cabinets.split", "cabinet split: train | val (tuning) | test (reporting only) | all"),
-    ("--train-size", "cabinets.train_size", "training cabinets used: 5 | 10 | 15"),
-    ("--split-id", "cabinets.split_id", "0: the fixed split; 1-3: the paper's random splits (Table II)"),
-    ("--source", "cabinets.source", "procedural (the embedded default) | partnet"),
-    ("--root", "cabinets.root", "PartNet-Mobility folder holding dataset/<id>/mobility.urdf"),
+    ("--split", "cabinets.split"),
+    ("--train-size", "cabinets.train_size"),
+    ("--split-id", "cabinets.split_id"),
+    ("--source", "cabinets.source"),
+    ("--root", "cabinets.root"),
 ]
 COMMON_FLAGS: list[Flag] = [
-    ("--preset", "preset", "smoke | quick | paper"),
-    ("--outputs-dir", "outputs_dir", "where artifacts are written (default outputs/)"),
-    ("--seed", "seed", "random seed"),
+    ("--preset", "preset"),
+    ("--outputs-dir", "outputs_dir"),
+    ("--seed", "seed"),
 ]
 
 
@@ -51,8 +52,10 @@ def _add_command(sub, name: str, help: str, description: str, flags: list[Flag],
                  run: Callable) -> argparse.ArgumentParser:
     p = sub.add_parser(name, help=help, description=description, epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    for flag, key, text in flags:
-        p.add_argument(flag, dest=f"flag:{key}", metavar="VALUE", help=f"{text} (= {key}=VALUE)")
+    from decoup.config import describe
+
+    for flag, key in flags:
+        p.add_argument(flag, dest=f"flag:{key}", metavar="VALUE", help=f"{describe(key)} (= {key}=VALUE)")
     if getattr(run, "stage", None):
         p.add_argument("--check", action="store_true",
                        help="check the configuration, the input artifacts and outputs_dir (room included), then "
@@ -63,7 +66,7 @@ def _add_command(sub, name: str, help: str, description: str, flags: list[Flag],
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
-    aliases = {flag.lstrip("-").replace("-", "_"): key for flag, key, _ in getattr(args, "flags", [])}
+    aliases = {flag.lstrip("-").replace("-", "_"): key for flag, key in getattr(args, "flags", [])}
     out = []
     for dest, value in vars(args).items():
         if dest.startswith("flag:") and value is not None:
@@ -138,49 +141,49 @@ def cmd_cabinets_list(args):
 
 
 TRAIN_RL_FLAGS: list[Flag] = [
-    ("--total-steps", "rl.total_steps", "env steps to train for"),
-    ("--agent", "rl.agent", "floating_gripper (the paper's skill) | mobile_panda (the SAC-robot baseline)"),
-    ("--device", "device", "auto | cpu | cuda"),
-    ("--resume", "resume", "true: continue the last checkpoint of this configuration"),
+    ("--total-steps", "rl.total_steps"),
+    ("--agent", "rl.agent"),
+    ("--device", "device"),
+    ("--resume", "resume"),
 ]
 
 
 EVAL_FLAGS: list[Flag] = [
-    ("--agent", "eval.agent", "ee (the floating gripper) | robot (the mobile Panda tracking it)"),
-    ("--state", "eval.state", "truth (ground-truth object state) | vision (s_o from the PointNet ensembles)"),
-    ("--vision", "eval.vision", "vision artifact for --state vision: run id, path, latest"),
-    ("--workers", "eval.workers", "processes (seeded episodes: same records for any count)"),
-    ("--record", "eval.record", "record the first N episodes as rerun .rrd + MCAP"),
-    ("--policy", "eval.policy", "policy artifact: run id, path, latest; or oracle"),
-    ("--il-policy", "eval.il_policy", "il-policy artifact (BC-robot / BCQ-robot): run id, path, latest"),
-    ("--controller", "controller.kind", "qp (the paper) | qp_uniform | ik"),
-    ("--episodes", "eval.episodes", "episodes per seed"),
+    ("--agent", "eval.agent"),
+    ("--state", "eval.state"),
+    ("--vision", "eval.vision"),
+    ("--workers", "eval.workers"),
+    ("--record", "eval.record"),
+    ("--policy", "eval.policy"),
+    ("--il-policy", "eval.il_policy"),
+    ("--controller", "controller.kind"),
+    ("--episodes", "eval.episodes"),
 ]
 
 
 COLLECT_FLAGS: list[Flag] = [
-    ("--skill", "collect.skill", "oracle | a policy artifact (run id, path, latest)"),
-    ("--episodes", "collect.episodes", "episodes to record"),
-    ("--workers", "collect.workers", "processes, one shard at a time each"),
-    ("--demos", "collect.demos", "true: also record the robot's actions, rewards and dones (for train-il)"),
-    ("--resume", "resume", "true: keep the complete shards of a killed run"),
+    ("--skill", "collect.skill"),
+    ("--episodes", "collect.episodes"),
+    ("--workers", "collect.workers"),
+    ("--demos", "collect.demos"),
+    ("--resume", "resume"),
 ]
 
 
 VISION_FLAGS: list[Flag] = [
-    ("--dataset", "vision.dataset", "dataset artifact to train on (run id, path, latest)"),
-    ("--heldout-dataset", "vision.heldout_dataset", "held-out dataset artifact for the metrics (val cabinets)"),
-    ("--members", "vision.members", "PointNets per ensemble"),
-    ("--epochs", "vision.epochs", "training epochs per member (early stopping on validation loss)"),
+    ("--dataset", "vision.dataset"),
+    ("--heldout-dataset", "vision.heldout_dataset"),
+    ("--members", "vision.members"),
+    ("--epochs", "vision.epochs"),
 ]
 
 
 IL_FLAGS: list[Flag] = [
-    ("--algo", "il.algo", "bc (behaviour cloning) | bcq (batch-constrained Q-learning)"),
-    ("--dataset", "il.dataset", "demonstration dataset artifact (collect.demos=true): run id, path, latest"),
-    ("--steps", "il.steps", "gradient steps"),
-    ("--device", "device", "auto | cpu | cuda"),
-    ("--resume", "resume", "true: continue the last checkpoint of this configuration"),
+    ("--algo", "il.algo"),
+    ("--dataset", "il.dataset"),
+    ("--steps", "il.steps"),
+    ("--device", "device"),
+    ("--resume", "resume"),
 ]
 
 

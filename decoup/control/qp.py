@@ -17,6 +17,10 @@ instead of the simulator's limit stopping it while the QP believes it moves.
 
 Controllers: `qp` (the paper), `qp_uniform` (C = I, no look-ahead), `ik` (damped least-squares velocity IK over
 all joints toward the gripper pose, no weighting, clipped to the bounds afterwards).
+
+Bases: `holonomic` (the base joints x, y, yaw move freely) or `diff_drive` (a base on two wheels moves along its
+heading and turns: with yaw θ = q[2], −sin θ ẋ + cos θ ẏ = 0, a hard equality in every QP stage; `ik` projects its
+base velocity onto the heading).
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ import numpy as np
 
 N_BASE, N_ARM = 4, 7
 CONTROLLERS = ("qp", "qp_uniform", "ik")
+BASES = ("holonomic", "diff_drive")
+YAW = 2  # the base joint that turns it: root_z_rotation_joint
 
 
 @dataclass
@@ -42,11 +48,13 @@ class QPResult:
 class WholeBodyController:
     def __init__(self, vel_limit: np.ndarray, kind: str = "qp", omega1: float = 20.0, omega2: float = 0.1,
                  locked: list[int] | tuple[int, ...] = (),
-                 position_limits: tuple[np.ndarray, np.ndarray] | None = None, dt: float = 0.05):
+                 position_limits: tuple[np.ndarray, np.ndarray] | None = None, dt: float = 0.05,
+                 base: str = "holonomic"):
         import placo
 
-        if kind not in CONTROLLERS:
-            raise ValueError(kind)
+        if kind not in CONTROLLERS or base not in BASES:
+            raise ValueError((kind, base))
+        self.base = base
         self.placo = placo
         self.kind = kind
         self.limit = np.array(vel_limit, dtype=float).copy()
@@ -73,28 +81,42 @@ class WholeBodyController:
         t0 = time.perf_counter()
         c_base, c_arm = self.weights(z)
         lo, hi = self.bounds(q)
+        sideways = self.sideways(q)
         if self.kind == "ik":
             qdot = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), xdot)
+            if sideways is not None:  # keep the base velocity's component along the heading
+                qdot[:2] -= (sideways[:2] @ qdot[:2]) * sideways[:2]
             qdot = np.clip(qdot, lo, hi)
             feasible = bool(np.allclose(J @ qdot, xdot, atol=1e-4))
             return QPResult(qdot, feasible, time.perf_counter() - t0, c_base, c_arm)
         cost = np.sqrt(np.r_[np.full(N_BASE, c_base), np.full(N_ARM, c_arm)])
         feasible = True
         try:
-            qdot = self._qp(J, xdot, cost, lo, hi)
+            qdot = self._qp(J, xdot, cost, lo, hi, sideways)
         except RuntimeError:  # placo's QPError: the equality cannot hold within the bounds
             feasible = False
-            nearest = np.clip(self._qp(J, xdot, None, lo, hi), lo, hi)  # stage 1: the closest reachable twist
+            nearest = np.clip(self._qp(J, xdot, None, lo, hi, sideways), lo, hi)  # stage 1: the closest reachable twist
             try:
-                qdot = self._qp(J, J @ nearest, cost, lo, hi)  # stage 2: the cheapest motion reaching it
+                qdot = self._qp(J, J @ nearest, cost, lo, hi, sideways)  # stage 2: the cheapest motion reaching it
             except RuntimeError:  # within solver tolerance of the bounds: stage 1's motion reaches it too
                 qdot = nearest
         return QPResult(np.clip(qdot, lo, hi), feasible, time.perf_counter() - t0, c_base, c_arm)
 
-    def _qp(self, J, xdot, cost, lo, hi) -> np.ndarray:
-        """min q̇ᵀ diag(cost²) q̇ s.t. J q̇ = xdot, within the bounds; cost None: min |J q̇ − xdot|² instead."""
+    def sideways(self, q: np.ndarray | None) -> np.ndarray | None:
+        """The row a whose a·q̇ is the base's sideways velocity (diff_drive, given q), else None."""
+        if self.base != "diff_drive" or q is None:
+            return None
+        a = np.zeros(N_BASE + N_ARM)
+        a[:2] = -np.sin(q[YAW]), np.cos(q[YAW])
+        return a
+
+    def _qp(self, J, xdot, cost, lo, hi, sideways=None) -> np.ndarray:
+        """min q̇ᵀ diag(cost²) q̇ s.t. J q̇ = xdot, within the bounds; cost None: min |J q̇ − xdot|² instead.
+        sideways: a row whose product with q̇ must be 0 (a base that cannot slide)."""
         problem = self.placo.Problem()
         x = problem.add_variable(N_BASE + N_ARM)
+        if sideways is not None:
+            problem.add_constraint(x.expr().left_multiply(sideways[None]) == np.zeros(1)).configure("hard")
         track = problem.add_constraint(x.expr().left_multiply(J) == xdot)
         if cost is None:
             track.configure("soft", 1.0)

@@ -30,7 +30,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from decoup.control.kinematics import RobotKinematics
-from decoup.control.qp import N_BASE, WholeBodyController, base_motion_share
+from decoup.control.qp import N_BASE, YAW, WholeBodyController, base_motion_share
 from decoup.sim.floating_gripper import DecoupFloatingGripper as FG
 from decoup.sim.joints import N_BASE_ARM
 from decoup.sim.mobile_panda import VEL_CAP_MARGIN
@@ -184,6 +184,7 @@ class StepLog:
     sigma_min: list = field(default_factory=list)
     solve_s: list = field(default_factory=list)
     base_share: list = field(default_factory=list)
+    sideways: list = field(default_factory=list)  # the base's measured velocity across its heading (m/s)
     feasible: list = field(default_factory=list)
     z: list = field(default_factory=list)
 
@@ -196,6 +197,7 @@ class StepLog:
                     min_sigma_arm=float(a["sigma_min"].min(initial=np.inf)),
                     qp_solve_ms_p50=q(a["solve_s"], 50) * 1e3, qp_solve_ms_p99=q(a["solve_s"], 99) * 1e3,
                     base_motion_share=float(a["base_share"].mean()) if len(a["base_share"]) else 0.0,
+                    max_base_sideways=float(np.abs(a["sideways"]).max(initial=0)),
                     qp_feasible=float(a["feasible"].mean()) if len(a["feasible"]) else 1.0,
                     lookahead_reachable=float(a["z"].mean()) if len(a["z"]) else float("nan"))
 
@@ -204,7 +206,8 @@ class RobotTracker:
     """Drives the robot env from a skill acting in the floating env (both single-env, CPU)."""
 
     def __init__(self, float_env, robot_env, driver, controller: str = "qp", k: int = 10, omega1: float = 20.0,
-                 omega2: float = 0.1, locked: list[int] | tuple[int, ...] = (), track: str = "commanded"):
+                 omega2: float = 0.1, locked: list[int] | tuple[int, ...] = (), track: str = "commanded",
+                 base: str = "holonomic"):
         self.fe, self.re = float_env.unwrapped, robot_env.unwrapped
         self.robot_env = robot_env
         self.driver, self.k, self.kind, self.track = driver, k, controller, track
@@ -213,7 +216,7 @@ class RobotTracker:
         self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(7, float(lim["arm"]))]
         self.dt = 1.0 / self.re.control_freq
         self.ctrl = WholeBodyController(self.limit * VEL_CAP_MARGIN, controller, omega1, omega2, locked=locked,
-                                        position_limits=(self.kin.lower, self.kin.upper), dt=self.dt)
+                                        position_limits=(self.kin.lower, self.kin.upper), dt=self.dt, base=base)
 
     def reset(self, seed: int, options: dict):
         obs_r, info = self.robot_env.reset(seed=seed, options=options)
@@ -278,6 +281,8 @@ class RobotTracker:
         log.sigma_min.append(float(np.linalg.svd(J[:, N_BASE:], compute_uv=False).min()))
         log.solve_s.append(res.solve_s)
         log.base_share.append(base_motion_share(J, res.qdot))
+        yaw = float(re.agent.robot.get_qpos()[0, YAW])
+        log.sideways.append(float(-np.sin(yaw) * qd[0] + np.cos(yaw) * qd[1]))
         log.feasible.append(res.feasible)
         if z is not None:
             log.z.append(z)

@@ -116,7 +116,7 @@ def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, 
 
 
 # Evaluation settings that define an experiment when off their default, and the variants that read them.
-SETTINGS = {"controller.track": TRACKED, "eval.open_margin": VISION_VARIANTS,
+SETTINGS = {"controller.track": TRACKED, "robot.base": TRACKED, "eval.open_margin": VISION_VARIANTS,
             "eval.handle_offset": TRUE_STATE_SKILL, "eval.handle_noise": TRUE_STATE_SKILL}
 
 
