@@ -99,3 +99,22 @@ def test_cabinets_list_cli():
     proc = run_main("cabinets", "list", "--split", "val")
     assert proc.returncode == 0 and "12 cabinets" in proc.stdout and "proc-0036" in proc.stdout
     assert_user_error(run_main("cabinets", "list", "cabinets.ids=[proc-9999]"), "proc-9999")
+
+
+def test_the_ood_family_is_committed_valid_for_reporting_only_and_outside_the_training_ranges():
+    from decoup.sim.cabinets import OOD, TRAINING
+
+    committed = json.loads((catalog.CATALOG_DIR / "ood.json").read_text())
+    assert committed == json.loads(json.dumps(catalog.catalog_to_json(catalog.make_ood())))
+    cat = catalog.load_catalog("ood")
+    assert len(cat.specs) == catalog.N_OOD and not any(cab.problems(s) for s in cat.specs.values())
+    assert all(s["train"] == [] and s["val"] == [] and s["test"] == list(cat.specs) for s in cat.splits.values())
+    (lo, hi), = TRAINING.depth
+    widths = {1: TRAINING.width_one[0], 2: TRAINING.width_two[0]}
+    for spec in cat.specs.values():
+        assert spec.id.startswith("ood-")
+        assert not lo <= spec.depth <= hi and not widths[spec.cols][0] <= spec.width <= widths[spec.cols][1]
+        for d in spec.drawers:  # deeper trays that open further than any training drawer
+            assert d.travel / d.depth >= OOD.travel[0][0] - 1e-3 and OOD.travel[0][0] >= TRAINING.travel[0][1]
+    assert not set(cat.specs) & set(catalog.load_catalog("default").specs)
+    assert_user_error(run_main("train-rl", "--check", "cabinets.catalog=ood"), "no train cabinets", "--split test")

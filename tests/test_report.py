@@ -17,7 +17,8 @@ BASE = config.to_dict(config.load(["preset=smoke"]))
 
 
 def _results(store, variant, split, success, lengths, *, controller=None, train_size=15, split_id=0, locked=(),
-             traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, track="commanded", **metrics):
+             traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, track="commanded", evals=None,
+             **metrics):
     """A results artifact as `decoup eval` writes it: per-seed rates aggregated with the shared mean_ci95. Its
     train_size and split_id are the eval command's; the report takes a learned skill's from the skill."""
     seeds = list(range(len(success)))
@@ -25,9 +26,9 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
     cfg = json.loads(json.dumps(BASE))
     cfg["seed"] = eval_seed
     cfg["cabinets"].update(split=split, train_size=train_size, split_id=split_id)
-    cfg["eval"].update(seeds=seeds, controller=controller or "qp")
+    cfg["eval"].update(seeds=seeds, **(evals or {}))
     cfg["robot"].update(locked_joints=list(locked))
-    cfg["controller"].update(track=track)
+    cfg["controller"].update(kind=controller or "qp", track=track)
     info = dict(variant=variant, controller=controller, split=split, train_size=train_size, split_id=split_id,
                 skill=skill, locked_joints=list(locked),
                 aggregated=dict(episodes=episodes * len(seeds), seeds=seeds, success_rate=sr, success_ci95=sci,
@@ -166,12 +167,15 @@ def test_an_evaluation_setting_off_its_default_is_an_experiment_not_a_table_cell
     _results(s, "robot-s", "test", [0.5], [90], controller="qp", skill=skill, episodes=10)
     _results(s, "robot-s", "test", [0.1], [190], controller="qp", skill=skill, episodes=10, track="reached")
     _results(s, "robot-s", "val", [0.2], [180], controller="qp", skill=skill, episodes=10, track="reached")
+    _results(s, "robot-s", "val", [0.4], [150], controller="qp", skill=skill, episodes=10,
+             evals={"handle_offset": [0.02, 0.0, 0.0]})
     _, text = _run(s)
     assert "| robot-s | quick | — | 0.50 [" in _section(text, "Table I")  # the newer reached run stays out
     experiments = _section(text, "Evaluation settings off their defaults")
     assert "| robot-s | val | defaults | 0.90 [" in experiments \
         and "| robot-s | val | controller.track=reached | 0.20 [" in experiments \
-        and "| robot-s | test | controller.track=reached | 0.10 [" in experiments
+        and "| robot-s | test | controller.track=reached | 0.10 [" in experiments \
+        and "| robot-s | val | eval.handle_offset=[0.02,0.0,0.0] | 0.40 [" in experiments
     assert "0.20" not in _section(text, "Controllers")
 
 

@@ -28,7 +28,39 @@ BODY_COLORS = [(0.62, 0.45, 0.30), (0.85, 0.83, 0.78), (0.35, 0.36, 0.38), (0.55
                (0.70, 0.70, 0.72), (0.45, 0.55, 0.68), (0.78, 0.66, 0.48)]
 HANDLE_COLORS = [(0.75, 0.75, 0.78), (0.12, 0.12, 0.12), (0.72, 0.58, 0.30), (0.45, 0.45, 0.48)]
 
-ID_PATTERN = re.compile(r"^proc-(?:s(?P<seed>\d+)-)?(?P<index>\d{4,})$")
+ID_PATTERN = re.compile(r"^(?P<family>proc|ood)-(?:s(?P<seed>\d+)-)?(?P<index>\d{4,})$")
+
+
+@dataclass(frozen=True)
+class Ranges:
+    """What the generator draws from: each entry one or more intervals (one drawn at random, then a value in it)."""
+
+    width_one: tuple = ((0.42, 0.6),)  # body width (m), one column of drawers
+    width_two: tuple = ((0.7, 1.1),)  # two columns
+    row_height: tuple = ((0.32, 0.5),)  # body height per row of drawers
+    depth: tuple = ((0.38, 0.6),)  # body depth
+    tray: tuple = ((0.7, 0.92),)  # a drawer's tray depth, as a share of the body's inner depth
+    travel: tuple = ((0.6, 0.85),)  # a drawer's travel, as a share of its tray
+    bar_length: tuple = ((0.08, 0.32),)
+    ledge_width: tuple = ((0.10, 0.35),)
+    knob: tuple = ((0.022, 0.04),)  # knob width and height
+    standoff: tuple = ((0.03, 0.045),)  # bar handles' gap to the front
+
+
+TRAINING = Ranges()  # the train, val and test cabinets (ids proc-...)
+# The out-of-distribution family (ids ood-...): every size drawn outside the training ranges, on either side where
+# both are buildable and reachable: wider, shallower or deeper bodies, deeper trays opening further, shorter or
+# longer bars, narrower or wider ledges, smaller or larger knobs, handles closer to or farther from the front.
+OOD = Ranges(width_one=((0.34, 0.42), (0.6, 0.7)), width_two=((0.6, 0.7), (1.1, 1.3)),
+             row_height=((0.26, 0.32), (0.5, 0.56)), depth=((0.3, 0.38), (0.6, 0.72)), tray=((0.92, 0.97),),
+             travel=((0.85, 0.93),), bar_length=((0.05, 0.08), (0.32, 0.42)), ledge_width=((0.06, 0.1), (0.35, 0.45)),
+             knob=((0.016, 0.022), (0.04, 0.05)), standoff=((0.02, 0.03), (0.045, 0.055)))
+
+
+def _draw(rng: np.random.Generator, intervals: tuple, hi: float | None = None) -> float:
+    """A value from one of the intervals (chosen at random when there are several), the top capped at hi."""
+    lo, top = intervals[int(rng.integers(len(intervals)))] if len(intervals) > 1 else intervals[0]
+    return float(rng.uniform(lo, max(lo, min(top, hi)) if hi is not None else top))
 
 
 @dataclass
@@ -119,15 +151,15 @@ class CabinetSpec:
 
 
 # ---- the generator ---------------------------------------------------------------------------------------
-def cabinet_id(index: int, family_seed: int = 0) -> str:
-    return f"proc-{index:04d}" if family_seed == 0 else f"proc-s{family_seed}-{index:04d}"
+def cabinet_id(index: int, family_seed: int = 0, family: str = "proc") -> str:
+    return f"{family}-{index:04d}" if family_seed == 0 else f"{family}-s{family_seed}-{index:04d}"
 
 
 def parse_id(cid: str) -> tuple[int, int]:
     m = ID_PATTERN.match(cid)
     if not m:
-        raise UserError(f"unknown cabinet id '{cid}'", "procedural ids look like proc-0007 or proc-s3-0120; "
-                                                        "'decoup cabinets list' shows them")
+        raise UserError(f"unknown cabinet id '{cid}'", "procedural ids look like proc-0007, proc-s3-0120 or "
+                                                        "ood-0004; 'decoup cabinets list' shows them")
     return int(m["index"]), int(m["seed"] or 0)
 
 
@@ -136,20 +168,21 @@ def _rng_for(cid: str) -> np.random.Generator:
     return np.random.default_rng(int.from_bytes(digest[:8], "little"))
 
 
-def _handle(rng: np.random.Generator, family: str, panel_w: float, panel_h: float) -> HandleSpec:
+def _handle(rng: np.random.Generator, family: str, panel_w: float, panel_h: float,
+            ranges: Ranges = TRAINING) -> HandleSpec:
     if family == "bar":
         vertical = panel_h > 0.3 and rng.random() < 0.3
-        length = rng.uniform(0.08, min(0.32, 0.75 * (panel_h if vertical else panel_w)))
+        length = _draw(rng, ranges.bar_length, 0.75 * (panel_h if vertical else panel_w))
         thick = rng.uniform(0.012, 0.022)
         half = [rng.uniform(0.006, 0.011), thick / 2, length / 2] if vertical else [rng.uniform(0.006, 0.011),
                                                                                     length / 2, thick / 2]
-        standoff, axis = rng.uniform(0.03, 0.045), ("y" if vertical else "z")
+        standoff, axis = _draw(rng, ranges.standoff), ("y" if vertical else "z")
     elif family == "ledge":
-        width = rng.uniform(0.10, min(0.35, 0.8 * panel_w))
+        width = _draw(rng, ranges.ledge_width, 0.8 * panel_w)
         half = [rng.uniform(0.013, 0.02), width / 2, rng.uniform(0.007, 0.012)]
         standoff, axis = 0.0, "z"
     elif family == "knob":
-        d = rng.uniform(0.022, 0.04)
+        d = _draw(rng, ranges.knob)
         half = [rng.uniform(0.008, 0.013), d / 2, d / 2]
         standoff, axis = rng.uniform(0.025, 0.04), "z"
     else:
@@ -164,15 +197,16 @@ def _handle(rng: np.random.Generator, family: str, panel_w: float, panel_h: floa
 
 
 def generate(cid: str) -> CabinetSpec:
-    """The spec of a procedural cabinet: a pure function of its id."""
+    """The spec of a procedural cabinet: a pure function of its id (ood-... ids draw from the OOD ranges)."""
+    ranges = OOD if ID_PATTERN.match(cid) and ID_PATTERN.match(cid)["family"] == "ood" else TRAINING
     parse_id(cid)
     rng = _rng_for(cid)
     rows = int(rng.integers(1, 4))
     cols = int(rng.integers(1, 3)) if rows < 3 else int(rng.integers(1, 3))
-    width = rng.uniform(0.42, 0.6) if cols == 1 else rng.uniform(0.7, 1.1)
-    height = rng.uniform(0.32, 0.5) * rows + rng.uniform(0.0, 0.15)
+    width = _draw(rng, ranges.width_one if cols == 1 else ranges.width_two)
+    height = _draw(rng, ranges.row_height) * rows + rng.uniform(0.0, 0.15)
     height = float(min(height, REACH_Z[1] + 0.05))
-    depth = rng.uniform(0.38, 0.6)
+    depth = _draw(rng, ranges.depth)
     wall = rng.uniform(0.015, 0.025)
     family_weights = rng.dirichlet(np.ones(len(HANDLE_FAMILIES)))
     family_main = HANDLE_FAMILIES[int(rng.choice(len(HANDLE_FAMILIES), p=family_weights))]
@@ -182,15 +216,15 @@ def generate(cid: str) -> CabinetSpec:
     for r in range(rows):
         for c in range(cols):
             family = family_main if rng.random() < 0.8 else HANDLE_FAMILIES[int(rng.integers(len(HANDLE_FAMILIES)))]
-            tray = rng.uniform(0.7, 0.92) * (depth - wall - 0.01)
+            tray = _draw(rng, ranges.tray) * (depth - wall - 0.01)
             panel_w, panel_h = slot_w - 2 * GAP, slot_h - 2 * GAP
             drawers.append(DrawerSpec(
                 row=r, col=c,
                 y=round(-width / 2 + wall + slot_w / 2 + c * (slot_w + wall), 4),
                 z=round(wall + slot_h / 2 + r * (slot_h + wall), 4),
                 width=round(panel_w, 4), height=round(panel_h, 4), depth=round(tray, 4),
-                travel=round(rng.uniform(0.6, 0.85) * tray, 4),
-                handle=_handle(rng, family, panel_w, panel_h)))
+                travel=round(_draw(rng, ranges.travel) * tray, 4),
+                handle=_handle(rng, family, panel_w, panel_h, ranges)))
     body = BODY_COLORS[int(rng.integers(len(BODY_COLORS)))]
     front = BODY_COLORS[int(rng.integers(len(BODY_COLORS)))] if rng.random() < 0.4 else body
     return CabinetSpec(

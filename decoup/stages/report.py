@@ -89,7 +89,7 @@ class Result:
         ctrl = f" ({self.controller})" if self.controller else ""
         locked = f", locked {','.join(self.locked)}" if self.locked else ""
         skill = "oracle" if not self.learned else f"{self.recipe} recipe, training seed {self.seed}"
-        changed = "".join(f", {k}={v}" for k, v in self.changed)
+        changed = "".join(f", {override_text(k, v)}" for k, v in self.changed)
         return (f"{self.variant}{ctrl}, {self.split}, {self.train_size} cabinets, split {self.split_id}{locked}, "
                 f"{skill}{changed}")
 
@@ -116,13 +116,20 @@ def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, 
 
 
 # Evaluation settings that define an experiment when off their default, and the variants that read them.
-SETTINGS = {"controller.track": TRACKED, "robot.base": TRACKED, "eval.open_margin": VISION_VARIANTS,
-            "eval.handle_offset": TRUE_STATE_SKILL, "eval.handle_noise": TRUE_STATE_SKILL}
+SETTINGS = {"cabinets.catalog": VARIANTS, "controller.track": TRACKED, "robot.base": TRACKED,
+            "eval.open_margin": VISION_VARIANTS, "eval.handle_offset": TRUE_STATE_SKILL,
+            "eval.handle_noise": TRUE_STATE_SKILL}
 
 
 @functools.lru_cache(maxsize=1)
 def _defaults() -> dict:
     return config.to_dict(config.load([]))
+
+
+def override_text(key: str, value) -> str:
+    """An override as a user types it: key=value, lists in brackets."""
+    shown = "[" + ",".join(str(v) for v in value) + "]" if isinstance(value, (list, tuple)) else value
+    return f"{key}={shown}"
 
 
 def _changed(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
@@ -132,7 +139,7 @@ def _changed(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
         section, name = key.split(".")
         value = cfg.get(section, {}).get(name, default[section][name])
         if variant in variants and value != default[section][name]:
-            out.append((key, value))
+            out.append((key, tuple(value) if isinstance(value, list) else value))  # a group key: hashable
     return tuple(out)
 
 
@@ -450,7 +457,7 @@ def section_experiments(results: list[Result], prov: Provenance) -> list[str]:
     for v, split, recipe, size, sid in keys:
         cell = dict(variant=v, split=split, recipe=recipe, train_size=size, split_id=sid, locked=())
         for setting, rs in [("defaults", [r for r in find(results, **cell) if r.learned and not r.changed])] + \
-                sorted(((", ".join(f"{k}={x}" for k, x in c), find(changed, changed=c, **cell))
+                sorted(((", ".join(override_text(k, x) for k, x in c), find(changed, changed=c, **cell))
                         for c in {r.changed for r in find(changed, **cell)}), key=lambda t: t[0]):
             r = _one([m for m in rs if m.variant not in TRACKED or m.controller == "qp"])
             if r is None:
