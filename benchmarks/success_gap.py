@@ -10,7 +10,8 @@ An argument `id1+id2` pools several artifacts of one variant and split into one 
 policies); its per-seed column then lists every artifact's evaluation seeds in turn.
 
 A gap is called clear when the two Wilson intervals do not overlap (which implies p < 0.05 here).
-`--by-family` adds successes / episodes per handle family of the target drawer (bar, knob, ledge).
+`--by-family` adds successes / episodes per handle family of the target drawer (bar, knob, ledge); `--by-cabinet`
+per cabinet and per drawer (index of the target drawer).
 `--vision` adds, for vision variants, the grasp rate and the medians over episodes of the estimate's per-episode
 median errors (handle position, opening, travel estimate minus truth), for all, successful and failed episodes.
 """
@@ -43,7 +44,9 @@ def load(store: ArtifactStore, refs: str) -> dict:
         ids.append(art.id)
     if len({(i["variant"], i["split"]) for i in infos}) > 1:
         raise SystemExit(f"{refs}: pooled artifacts must share variant and split")
-    return dict(id="+".join(ids), variant=infos[0]["variant"], split=infos[0]["split"], episodes=eps,
+    catalog = art.manifest["config"]["cabinets"].get("catalog", "default")
+    split = infos[0]["split"] if catalog == "default" else f"{infos[0]['split']} ({catalog})"
+    return dict(id="+".join(ids), variant=infos[0]["variant"], split=split, episodes=eps,
                 k=sum(bool(e["success"]) for e in eps), n=len(eps), per_seed=per_seed,
                 length=float(np.mean([e["length"] for e in eps])),
                 max_qdot=max((e.get("max_qdot", float("nan")) for e in eps), default=float("nan")),
@@ -55,6 +58,7 @@ def main() -> None:
     ap.add_argument("results", nargs="+", help="results artifact ids (or paths)")
     ap.add_argument("--outputs", default="outputs")
     ap.add_argument("--by-family", action="store_true", help="successes per handle family of the target drawer")
+    ap.add_argument("--by-cabinet", action="store_true", help="successes per cabinet and target drawer")
     ap.add_argument("--vision", action="store_true", help="the vision estimate's errors per variant")
     a = ap.parse_args()
     store = ArtifactStore(a.outputs)
@@ -79,6 +83,8 @@ def main() -> None:
                   f"intervals {'apart' if apart else 'overlap'}")
     if a.by_family:
         by_family(rows)
+    if a.by_cabinet:
+        by_cabinet(rows)
     if a.vision:
         vision_errors(rows)
 
@@ -103,7 +109,7 @@ def vision_errors(rows: list[dict]) -> None:
 def by_family(rows: list[dict]) -> None:
     from decoup.sim import catalog
 
-    specs = catalog.load_catalog("default").specs  # the procedural cabinets (PartNet ids have no family)
+    specs = {**catalog.load_catalog("default").specs, **catalog.load_catalog("ood").specs}  # PartNet's: no family
 
     def family(e: dict) -> str:
         return specs[e["cabinet"]].targets()[e["drawer"]].family if e["cabinet"] in specs else "other"
@@ -118,6 +124,22 @@ def by_family(rows: list[dict]) -> None:
             mine = [bool(e["success"]) for e in r["episodes"] if family(e) == fam]
             cells.append(f"{sum(mine)} / {len(mine)}")
         print(f"| {r['variant']} | {r['split']} | `{r['id']}` | " + " | ".join(cells) + " |")
+
+
+def by_cabinet(rows: list[dict]) -> None:
+    """Successes / episodes per cabinet, and per target drawer within it ("d0 2/3 d1 1/1")."""
+    cabinets = sorted({e["cabinet"] for r in rows for e in r["episodes"]})
+    print("\n| cabinet | " + " | ".join(f"{r['variant']} ({r['split']})" for r in rows) + " |")
+    print("|---|" + "---|" * len(rows))
+    for cid in cabinets:
+        cells = []
+        for r in rows:
+            mine = [e for e in r["episodes"] if e["cabinet"] == cid]
+            drawers = sorted({e["drawer"] for e in mine})
+            per = " ".join(f"d{d} {sum(bool(e['success']) for e in mine if e['drawer'] == d)}/"
+                           f"{sum(e['drawer'] == d for e in mine)}" for d in drawers)
+            cells.append(f"{sum(bool(e['success']) for e in mine)} / {len(mine)} ({per})" if mine else "-")
+        print(f"| {cid} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

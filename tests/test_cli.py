@@ -191,3 +191,26 @@ def test_every_flag_is_described_once_in_the_configuration():
     for flag, key in flags:
         assert config.describe(key).strip(), (flag, key)  # the --help text of the flag
     assert config.describe("controller.kind") in " ".join(run_cli("eval", "--help").stdout.split())
+
+
+def test_a_stop_that_surfaces_as_another_exception_ends_with_the_one_line(tmp_path, monkeypatch):
+    """A SIGTERM raised inside library code whose cleanup then fails (TorchRL's context managers do) is still a
+    stop: exit 130 and the interrupt line, not the cleanup's traceback."""
+    import signal
+    import time
+
+    from decoup.cli import main as cli
+    from decoup.stages import report
+
+    def run(cfg):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+        except KeyboardInterrupt:
+            raise RuntimeError("Converting a tensordict to boolean value is not permitted") from None
+
+    monkeypatch.setattr(cli, "_STOPPED", [])
+    monkeypatch.setattr(report, "run", run)
+    proc = run_main("report", f"outputs_dir={tmp_path}")
+    assert proc.returncode == 130 and proc.stderr.startswith("decoup: interrupted; nothing of this run was published")
+    assert signal.getsignal(signal.SIGTERM) is not cli._interrupt  # the caller's handler is back

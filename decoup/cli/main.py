@@ -296,7 +296,13 @@ INTERRUPTED = {"train-rl": RESUMABLE, "collect": RESUMABLE, "train-il": RESUMABL
                                         "the same command again"}
 
 
+_STOPPED: list[int] = []  # the signal that stopped the run, once one has
+
+
 def _interrupt(signum, frame):
+    """SIGTERM (and Ctrl-C) end a run like a KeyboardInterrupt. Raised at an arbitrary point, it can surface as
+    another exception from the library code it interrupted (its cleanup failing): `main` knows it was a stop."""
+    _STOPPED.append(signum)
     raise KeyboardInterrupt
 
 
@@ -316,22 +322,37 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "run", None):
         parser.print_help()
         return 0 if args.command is None else 2
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
     signal.signal(signal.SIGTERM, _interrupt)  # a scheduler's stop ends the run like Ctrl-C
+    if before[signal.SIGINT] is signal.default_int_handler:  # not where the shell ignores it
+        signal.signal(signal.SIGINT, _interrupt)
+    interrupted = f"decoup: interrupted; {INTERRUPTED.get(args.command, INTERRUPTED[None])}\n"
     try:
         code = args.run(args) or 0
     except UserError as exc:
         sys.stderr.write(f"decoup: error: {exc}\n")
         code = exc.exit_code
     except KeyboardInterrupt:
-        sys.stderr.write(f"decoup: interrupted; {INTERRUPTED.get(args.command, INTERRUPTED[None])}\n")
+        sys.stderr.write(interrupted)
         code = 130
     except OSError as exc:
         if exc.errno not in DISK_ERRORS:
+            if not _STOPPED:
+                raise
+            sys.stderr.write(interrupted)
+            code = 130
+        else:
+            where = f" writing {exc.filename}" if exc.filename else ""
+            sys.stderr.write(f"decoup: error: {exc.strerror}{where}; free space or point outputs_dir= elsewhere, "
+                             "then rerun with resume=true (finished shards and checkpoints are kept)\n")
+            code = 2
+    except Exception:
+        if not _STOPPED:
             raise
-        where = f" writing {exc.filename}" if exc.filename else ""
-        sys.stderr.write(f"decoup: error: {exc.strerror}{where}; free space or point outputs_dir= elsewhere, "
-                         "then rerun with resume=true (finished shards and checkpoints are kept)\n")
-        code = 2
+        sys.stderr.write(interrupted)  # the stop, surfacing through the code it interrupted
+        code = 130
+    for sig, handler in before.items():  # a caller in this process (the tests) keeps its own handling
+        signal.signal(sig, handler)
     sys.exit(code)
 
 
