@@ -32,6 +32,16 @@ def claim(work: Path, stage: str):
         yield work
 
 
+STOP: list[int] = []  # the signals that asked this process to stop (decoup.cli.main's handler appends)
+
+
+def raise_if_stopped() -> None:
+    """In long loops: a stop whose KeyboardInterrupt landed where it was swallowed (an object's finalizer) still
+    ends the run at the next step."""
+    if STOP:
+        raise KeyboardInterrupt
+
+
 def die_with_parent() -> None:
     """A pool worker: Ctrl-C is its parent's to handle (no traceback per worker), and on Linux it is SIGKILLed
     when its parent dies."""

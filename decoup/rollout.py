@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from decoup import threads
+from decoup.processes import raise_if_stopped
 from decoup.sim.episode import EpisodeTally
 from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS, N_BASE_ARM
 
@@ -161,6 +162,7 @@ class Rollout:
             h.reset(self, obs)
         tally, trace = EpisodeTally(), dict(qdot=[], ee_pos=[])
         for t in range(max_steps or self.cfg.sim.max_episode_steps):
+            raise_if_stopped()
             for h in hooks:
                 h.before_step(self, t, obs)
             out = self.step(obs)

@@ -155,8 +155,10 @@ def test_sigterm_ends_a_run_with_one_line_and_no_traceback(tmp_path, workers, gr
 
     from tests.conftest import DECOUP, REPO
 
+    # stderr to a file, not a pipe: a pipe would also wait for any grandchild holding it open
+    log = open(tmp_path / "stderr.txt", "w+")
     proc = subprocess.Popen([*DECOUP, "train-rl", "preset=smoke", "rl.total_steps=100000", f"rl.workers={workers}",
-                             f"outputs_dir={tmp_path}"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                             f"outputs_dir={tmp_path}"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=log,
                             text=True, start_new_session=group)
     ckpt = None
     deadline = time.time() + 300
@@ -168,7 +170,8 @@ def test_sigterm_ends_a_run_with_one_line_and_no_traceback(tmp_path, workers, gr
         os.killpg(proc.pid, signal.SIGTERM)
     else:
         proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
+    proc.wait(timeout=120)
+    err = (tmp_path / "stderr.txt").read_text()
     assert proc.returncode == 130 and "Traceback" not in err, err[-2000:]
     assert err.strip().splitlines()[-1].startswith("decoup: interrupted") and "resume=true" in err
     if group:  # the group empties: no env worker (nor multiprocessing's resource tracker) outlives the run
@@ -199,6 +202,7 @@ def test_a_stop_that_surfaces_as_another_exception_ends_with_the_one_line(tmp_pa
     import signal
     import time
 
+    from decoup import processes
     from decoup.cli import main as cli
     from decoup.stages import report
 
@@ -209,7 +213,7 @@ def test_a_stop_that_surfaces_as_another_exception_ends_with_the_one_line(tmp_pa
         except KeyboardInterrupt:
             raise RuntimeError("Converting a tensordict to boolean value is not permitted") from None
 
-    monkeypatch.setattr(cli, "_STOPPED", [])
+    monkeypatch.setattr(processes, "STOP", [])
     monkeypatch.setattr(report, "run", run)
     proc = run_main("report", f"outputs_dir={tmp_path}")
     assert proc.returncode == 130 and proc.stderr.startswith("decoup: interrupted; nothing of this run was published")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -296,14 +297,34 @@ INTERRUPTED = {"train-rl": RESUMABLE, "collect": RESUMABLE, "train-il": RESUMABL
                                         "the same command again"}
 
 
-_STOPPED: list[int] = []  # the signal that stopped the run, once one has
+_PROGRAM: list[bool] = []  # main runs as the program (not called by another Python program, the tests)
+STOP_GRACE_S = 30  # after a stop, the most the cleanup (closing envs and workers) may take
 
 
 def _interrupt(signum, frame):
-    """SIGTERM (and Ctrl-C) end a run like a KeyboardInterrupt. Raised at an arbitrary point, it can surface as
-    another exception from the library code it interrupted (its cleanup failing): `main` knows it was a stop."""
-    _STOPPED.append(signum)
+    """SIGTERM (and Ctrl-C) end a run like a KeyboardInterrupt. Raised inside a finalizer (`__del__`) it would be
+    swallowed, so there the handler only records the stop and the next loop step raises it
+    (`processes.raise_if_stopped`). Raised at an arbitrary point it can surface as another exception from the
+    library code it interrupted: `main` knows it was a stop. A cleanup that hangs is cut off after STOP_GRACE_S
+    (checkpoints and shards are written atomically, so nothing finished is lost)."""
+    from decoup.processes import STOP
+
+    if not STOP and any(_PROGRAM):
+        signal.signal(signal.SIGALRM, _give_up)
+        signal.alarm(STOP_GRACE_S)
+    STOP.append(signum)
+    f = frame
+    while f is not None:
+        if f.f_code.co_name == "__del__":
+            return
+        f = f.f_back
     raise KeyboardInterrupt
+
+
+def _give_up(signum, frame):
+    sys.stderr.write(f"decoup: interrupted; {RESUMABLE} (cleanup cut off after {STOP_GRACE_S} s)\n")
+    sys.stderr.flush()
+    os._exit(130)
 
 
 DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)  # the machine's fault, not the code's: one line
@@ -322,10 +343,13 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "run", None):
         parser.print_help()
         return 0 if args.command is None else 2
+    _PROGRAM[:] = [argv is None]
     before = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
     signal.signal(signal.SIGTERM, _interrupt)  # a scheduler's stop ends the run like Ctrl-C
     if before[signal.SIGINT] is signal.default_int_handler:  # not where the shell ignores it
         signal.signal(signal.SIGINT, _interrupt)
+    from decoup.processes import STOP
+
     interrupted = f"decoup: interrupted; {INTERRUPTED.get(args.command, INTERRUPTED[None])}\n"
     try:
         code = args.run(args) or 0
@@ -337,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
         code = 130
     except OSError as exc:
         if exc.errno not in DISK_ERRORS:
-            if not _STOPPED:
+            if not STOP:
                 raise
             sys.stderr.write(interrupted)
             code = 130
@@ -347,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
                              "then rerun with resume=true (finished shards and checkpoints are kept)\n")
             code = 2
     except Exception:
-        if not _STOPPED:
+        if not STOP:
             raise
         sys.stderr.write(interrupted)  # the stop, surfacing through the code it interrupted
         code = 130

@@ -31,7 +31,7 @@ from decoup.checkpoint import Checkpointer
 from decoup.errors import UserError
 from decoup.il import policy as il_policy
 from decoup.il.models import OBSERVATION, observe, to_base_action
-from decoup.processes import claim
+from decoup.processes import claim, raise_if_stopped
 from decoup.progress import progress
 from decoup.sim import catalog
 from decoup.sim.pointcloud import N_POINTS
@@ -191,6 +191,7 @@ class Trainer:
             task = bar.add_task(f"train-il {il.algo}", total=il.steps, completed=self.step, status="")
             last = time.perf_counter()
             while self.step < il.steps:
+                raise_if_stopped()
                 losses = self.model.update(self.batch(), self.optims)
                 self.step += 1
                 now = time.perf_counter()

@@ -25,7 +25,7 @@ from rich.console import Console
 from decoup import config, seeds
 from decoup.artifacts import ArtifactStore
 from decoup.checkpoint import Checkpointer
-from decoup.processes import claim
+from decoup.processes import claim, raise_if_stopped
 from decoup.progress import progress
 from decoup.rl import demos, monitor, sac
 from decoup.rl.policy import KIND, SCHEMA_VERSION
@@ -228,6 +228,7 @@ class Trainer:
                 task = bar.add_task("train-rl", total=cfg.rl.total_steps, completed=c["env_steps"], status="")
                 torch.set_num_threads(SIM_THREADS)  # the collector simulates; updates below use the learner's threads
                 for data in collector:
+                    raise_if_stopped()
                     torch.set_num_threads(LEARNER_THREADS)
                     self.track_episodes(data, ep_ret)
                     flat = data.reshape(-1)

@@ -23,6 +23,7 @@ from rich.console import Console
 
 from decoup import config
 from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
+from decoup.processes import raise_if_stopped
 from decoup.progress import progress
 from decoup.sim import catalog
 from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
@@ -109,6 +110,7 @@ def train_ensemble(cfg, x, anchors, y, fields, crop, tr_idx, va_idx, name, seed,
         opt = torch.optim.Adam(net.parameters(), lr=v.lr)
         best, best_state, bad = float("inf"), None, 0
         for epoch in range(v.epochs):
+            raise_if_stopped()
             net.train()
             perm = tr_idx[torch.randperm(len(tr_idx), generator=gen)]
             losses = []
