@@ -206,7 +206,7 @@ def _init(factory: Callable, args: tuple) -> None:
 
 
 def _call(job):
-    return _STATE(job)
+    return job, _STATE(job)
 
 
 def run_jobs(factory: Callable, args: tuple, jobs: list, workers: int = 1, ordered: bool = True,
@@ -226,12 +226,4 @@ def run_jobs(factory: Callable, args: tuple, jobs: list, workers: int = 1, order
             worker.close()
         return
     with mp.get_context("spawn").Pool(min(workers, len(jobs)), initializer=_init, initargs=(factory, args)) as pool:
-        if ordered:
-            yield from zip(jobs, pool.imap(_call, jobs))
-        else:
-            yield from pool.imap_unordered(_tagged, [(job,) for job in jobs])
-
-
-def _tagged(job_tuple):
-    job = job_tuple[0]
-    return job, _STATE(job)
+        yield from (pool.imap if ordered else pool.imap_unordered)(_call, jobs)
