@@ -49,9 +49,13 @@ def describe(key: str) -> str:
 
 @dataclass
 class CabinetsConfig:
-    source: str = option("procedural", "procedural (the embedded default) | partnet")
+    source: str = option("procedural", "procedural (the embedded default) | libero (LIBERO's cabinets, the [libero] "
+                                       "extra) | mjcf (MJCF files under cabinets.root) | partnet")
     catalog: str = "default"  # committed catalog data/cabinets/<catalog>.json (procedural source)
-    root: str | None = option(None, "PartNet-Mobility folder holding dataset/<id>/mobility.urdf")
+    root: str | None = option(None, "mjcf: an MJCF file or a folder of them; partnet: the folder holding "
+                                    "dataset/<id>/mobility.urdf")
+    scale: float | None = option(None, "scale of third-party cabinets (default: libero 2.5, mjcf 1.0, partnet its "
+                                       "own)")
     split: str = option("train", "cabinet split: train | val (tuning) | test (reporting only) | all")
     split_id: int = option(0, "0: the fixed split; 1-3: the paper's random splits (Table II)")
     train_size: int = option(15, "training cabinets used: 5 | 10 | 15")
@@ -288,7 +292,7 @@ class Config:
 
 
 CHOICES = {
-    "cabinets.source": ("procedural", "partnet"),
+    "cabinets.source": ("procedural", "libero", "mjcf", "partnet"),
     "cabinets.split": ("train", "val", "test", "all"),
     "cabinets.split_id": (0, 1, 2, 3),
     "cabinets.train_size": (5, 10, 15),
@@ -426,6 +430,10 @@ def validate(cfg: DictConfig) -> None:
     if cfg.cabinets.source == "partnet" and not cfg.cabinets.root:
         raise UserError("cabinets.source=partnet needs cabinets.root",
                         "pass cabinets.root=PATH (the folder holding dataset/<id>/mobility.urdf)")
+    if cfg.cabinets.source == "mjcf" and not cfg.cabinets.root:
+        raise UserError("cabinets.source=mjcf needs cabinets.root", "pass cabinets.root=<an MJCF .xml or a folder>")
+    if cfg.cabinets.scale is not None and not 0.05 <= cfg.cabinets.scale <= 20:
+        raise UserError(f"bad value for 'cabinets.scale': {cfg.cabinets.scale}", "use a factor in [0.05, 20]")
     if cfg.rl.warmup_steps < 0 or cfg.rl.utd < 0:
         raise UserError("bad value for 'rl.warmup_steps' or 'rl.utd': must be >= 0",
                         "e.g. rl.warmup_steps=1000 rl.utd=0.5")

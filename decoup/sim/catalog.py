@@ -22,6 +22,7 @@ import sys
 from dataclasses import dataclass
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from decoup.config import REPO_ROOT
 from decoup.errors import UserError
@@ -113,12 +114,33 @@ def catalog_for(cab_cfg) -> Catalog:
     return load_catalog(cab_cfg.catalog)
 
 
+THIRD_PARTY = ("libero", "mjcf")  # sources whose cabinets are all test cabinets
+
+
+def _mjcf_select(cab_cfg):
+    from pathlib import Path
+
+    from decoup.sim import articulated
+
+    if not cab_cfg.ids and cab_cfg.split in ("train", "val"):
+        raise UserError(f"MJCF cabinets have no {cab_cfg.split} split: third-party cabinets are test cabinets",
+                        "use --split test (they are for reporting only)")
+    scale = cab_cfg.scale if cab_cfg.scale is not None else 1.0
+    return articulated.select_files(Path(cab_cfg.root).expanduser(), scale, list(cab_cfg.ids))
+
+
 def select(cab_cfg) -> list[CabinetSpec]:
     """The cabinets a run uses: explicit ids, or the configured split (train limited to train_size)."""
     if cab_cfg.source == "partnet":
         from decoup.sim import partnet
 
         return partnet.select(cab_cfg)
+    if cab_cfg.source == "libero":
+        from decoup.sim import libero
+
+        return libero.select(cab_cfg)
+    if cab_cfg.source == "mjcf":
+        return _mjcf_select(cab_cfg)
     cat = catalog_for(cab_cfg)
     if cab_cfg.ids:
         unknown = [i for i in cab_cfg.ids if i not in cat.specs]
@@ -146,6 +168,8 @@ def sides(cab_cfg) -> dict[str, str]:
         from decoup.sim import partnet
 
         return partnet.sides(cab_cfg)
+    if cab_cfg.source in THIRD_PARTY:
+        return {s.id: "test" for s in select(OmegaConf.merge(cab_cfg, {"split": "test", "ids": []}))}
     return catalog_for(cab_cfg).sides(cab_cfg.split_id)
 
 
@@ -183,18 +207,25 @@ def print_list(cfg) -> int:
 
     specs = select(cfg.cabinets)
     c = cfg.cabinets
-    title = (f"{len(specs)} cabinets: source={c.source}" +
-             ("" if c.source == "partnet" else f", catalog={c.catalog}") +
+    procedural = c.source == "procedural"
+    title = (f"{len(specs)} cabinets: source={c.source}" + (f", catalog={c.catalog}" if procedural else "") +
              f", split={c.split}, split_id={c.split_id}" +
              (f", train_size={c.train_size}" if c.split == "train" else ""))
     table = Table(title=title)
-    for col in ("id", "w x d x h (m)", "drawers", "grid", "handles", "travel (m)", "valid"):
+    for col in ("id", "w x d x h (m)", "drawers", "handles", "travel (m)", "valid" if procedural else "notes"):
         table.add_column(col)
     for s in specs:
         travels = [d.travel for d in s.drawers]
-        table.add_row(s.id, f"{s.width:.2f} x {s.depth:.2f} x {s.height:.2f}", str(len(s.drawers)),
-                      f"{s.rows}x{s.cols}", ",".join(s.handle_families), f"{min(travels):.2f}-{max(travels):.2f}",
-                      "yes" if not problems(s) else "NO")
+        if procedural:
+            drawers, notes = f"{len(s.drawers)} ({s.rows}x{s.cols})", "yes" if not problems(s) else "NO"
+        else:
+            unusable = getattr(s, "unusable", {})
+            targets = s.targets()
+            drawers = f"{len(targets)} usable" + (f" of {len(targets) + len(unusable)}" if unusable else "")
+            notes = "; ".join([f"{t.link}: usable" for t in targets] + [f"{k}: {v}" for k, v in unusable.items()])
+        size = f"{s.width:.2f} x {s.depth:.2f} x {s.height:.2f}" if hasattr(s, "width") else "-"
+        table.add_row(s.id, size, drawers, ",".join(s.handle_families), f"{min(travels):.2f}-{max(travels):.2f}",
+                      notes)
     Console(width=max(120, Console().width)).print(table)
     return 0
 
