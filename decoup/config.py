@@ -265,6 +265,9 @@ class PipelineConfig:
 
     variants: list[str] = field(default_factory=lambda: ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot"])
     splits: list[str] = field(default_factory=lambda: ["train", "test"])
+    # Further unseen cabinets, test split only: the out-of-distribution family, and LIBERO's cabinets where the
+    # [libero] extra is installed (skipped with a note otherwise).
+    cabinet_sets: list[str] = field(default_factory=lambda: ["ood", "libero"])
     heldout_episodes: int = 10  # episodes collected on the val cabinets for the vision metrics (0: none)
     report: bool = True  # end with `decoup report` (a sweep writes one report after its last job)
 

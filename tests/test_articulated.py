@@ -7,13 +7,13 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 
-import mjcf_fixture
 import numpy as np
 import pytest
-from conftest import assert_user_error, run_cli, run_main
 
 from decoup.errors import UserError
 from decoup.sim import articulated
+from tests import mjcf_fixture
+from tests.conftest import assert_user_error, run_cli, run_main
 
 SCALE = 2.0
 

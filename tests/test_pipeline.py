@@ -14,7 +14,7 @@ from tests.conftest import DECOUP, REPO, run_cli
 pytestmark = pytest.mark.sim
 
 ARGS = ("pipeline", "preset=smoke", "sim.max_episode_steps=20", "pipeline.variants=[ee-s,robot-v]",
-        "pipeline.splits=[test]", "rl.workers=1")  # one simulation process: no worker start-up to wait for
+        "pipeline.splits=[test]", "pipeline.cabinet_sets=[ood]", "rl.workers=1")  # one simulation process: no worker start-up to wait for
 
 
 def test_pipeline_resumes_after_a_kill_and_skips_what_is_up_to_date(tmp_path):
@@ -37,15 +37,17 @@ def test_pipeline_resumes_after_a_kill_and_skips_what_is_up_to_date(tmp_path):
     assert f"[pipeline] train-rl: up to date (policy/{policy})" in again.stderr
     store = ArtifactStore(tmp_path)
     assert len(store.list("policy")) == 1  # not trained twice
-    assert [a.manifest["variant"] for a in store.list("results")] == ["ee-s", "robot-v"]
-    robot_v = store.list("results")[1]
+    # each variant on the test split, then on the out-of-distribution family's test cabinets
+    assert [(a.manifest["variant"], a.manifest["config"]["cabinets"]["catalog"]) for a in store.list("results")] == \
+        [("ee-s", "default"), ("ee-s", "ood"), ("robot-v", "default"), ("robot-v", "ood")]
+    robot_v = store.list("results")[2]
     assert robot_v.manifest["parents"] == {"policy": policy, "vision": store.resolve("vision").id}
     assert "| robot-v |" in store.resolve("report").file("report.md").read_text()
     _assert_nothing_trained_on_held_out_cabinets(store)
 
     third = run_cli(*ARGS, f"outputs_dir={tmp_path}")
-    assert third.returncode == 0 and "pipeline: 0 steps run, 6 up to date" in third.stdout
-    assert len(ArtifactStore(tmp_path).list("results")) == 2
+    assert third.returncode == 0 and "pipeline: 0 steps run, 8 up to date" in third.stdout
+    assert len(ArtifactStore(tmp_path).list("results")) == 4
 
 
 def _assert_nothing_trained_on_held_out_cabinets(store):

@@ -18,14 +18,14 @@ BASE = config.to_dict(config.load(["preset=smoke"]))
 
 def _results(store, variant, split, success, lengths, *, controller=None, train_size=15, split_id=0, locked=(),
              traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, track="commanded", evals=None,
-             **metrics):
+             cabinets=None, **metrics):
     """A results artifact as `decoup eval` writes it: per-seed rates aggregated with the shared mean_ci95. Its
     train_size and split_id are the eval command's; the report takes a learned skill's from the skill."""
     seeds = list(range(len(success)))
     (sr, sci), (ln, lci) = mean_ci95(success), mean_ci95(lengths)
     cfg = json.loads(json.dumps(BASE))
     cfg["seed"] = eval_seed
-    cfg["cabinets"].update(split=split, train_size=train_size, split_id=split_id)
+    cfg["cabinets"].update(split=split, train_size=train_size, split_id=split_id, **(cabinets or {}))
     cfg["eval"].update(seeds=seeds, **(evals or {}))
     cfg["robot"].update(locked_joints=list(locked))
     cfg["controller"].update(kind=controller or "qp", track=track)
@@ -73,6 +73,10 @@ def store(tmp_path):
         stale=_results(s, "ee-s", "test", [0.1, 0.1], [190, 190], run_id="r0-stale", skill=skill),  # superseded below
         ee_train=_results(s, "ee-s", "train", [0.9, 0.8], [70, 80], skill=skill, episodes=10),
         ee_test=_results(s, "ee-s", "test", [0.8, 0.6], [100, 110], run_id="r1-new", skill=skill, episodes=10),
+        ee_ood=_results(s, "ee-s", "test", [0.5, 0.5], [120, 130], skill=skill, episodes=10,
+                        cabinets=dict(catalog="ood")),
+        ee_libero=_results(s, "ee-s", "test", [0.4, 0.2], [150, 150], skill=skill, episodes=10,
+                           cabinets=dict(source="libero")),
         ee_test5=_results(s, "ee-s", "test", [0.3, 0.2], [180, 170], skill=skill5, episodes=10),
         split1=_results(s, "ee-s", "test", [0.5, 0.7], [120, 130], skill=skill_split1, episodes=10),
         robot_train=_results(s, "robot-s", "train", [0.6], [90], controller="qp", skill=skill, episodes=10),
@@ -110,10 +114,13 @@ def test_report_tables_figures_and_provenance(store, capsys):
     art, text = _run(s)
     table_i = _section(text, "Table I")
     # One skill: Wilson across its episodes (ee-s train: 17 of 20; test: 14 of 20). Lengths: t across eval seeds.
-    assert "| ee-s | quick | 0.85 [0.64, 0.95] | 0.70 [0.48, 0.85] | 75.0 ± 63.5 | 105.0 ± 63.5 | 1 x 20 / 1 x 20 |" \
-        " 0.86 / 0.63 | 77 / 101 |" in table_i
-    assert "| robot-s | quick | 0.60 [0.31, 0.83] | 0.50 [0.24, 0.76] | 90.0 | 120.0 | 1 x 10 / 1 x 10 |" in table_i
-    assert "| sac-robot | quick | — | 0.05 [0.01, 0.24] | — | 197.5 ± 31.8 | — / 1 x 20 |" in table_i
+    # Beside the test split, the out-of-distribution family (10 of 20) and LIBERO's cabinets (6 of 20).
+    assert "| ee-s | quick | 0.85 [0.64, 0.95] | 0.70 [0.48, 0.85] | 0.50 [0.30, 0.70] | 0.30 [0.15, 0.52] | " \
+           "75.0 ± 63.5 | 105.0 ± 63.5 | 1 x 20 / 1 x 20 / 1 x 20 / 1 x 20 | 0.86 / 0.63 | 77 / 101 |" in table_i
+    assert "| variant | recipe | train success | test success | ood success | libero success |" in table_i
+    assert "| robot-s | quick | 0.60 [0.31, 0.83] | 0.50 [0.24, 0.76] | — | — | 90.0 | 120.0 | " \
+           "1 x 10 / 1 x 10 / — / — |" in table_i
+    assert "| sac-robot | quick | — | 0.05 [0.01, 0.24] | — | — | — | 197.5 ± 31.8 | — / 1 x 20 / — / — |" in table_i
     assert table_i.count("| robot-s |") == 1  # the ik, locked-joint and oracle runs go elsewhere
     assert "1.00" not in table_i  # the oracle's result never reaches Table I
     assert ids["stale"] not in text and "0.10" not in table_i  # the newer ee-s test run superseded it

@@ -19,6 +19,10 @@ import numpy as np
 from decoup.errors import UserError
 
 HANDLE_FAMILIES = ("bar", "ledge", "knob")
+# A shape no training cabinet has: a thin vertical plate standing out of the front, pinched from the sides (no gap
+# behind it to close the fingers around). Some out-of-distribution cabinets carry it on every drawer.
+OOD_HANDLE_FAMILIES = ("fin",)
+FIN_SHARE = 0.3  # of the out-of-distribution cabinets
 MAX_GRASP_WIDTH = 0.075  # Panda fingers open to 0.08 m; keep a margin
 FRONT_THICKNESS = 0.018
 GAP = 0.004  # clearance between a drawer and its slot on each side
@@ -185,6 +189,10 @@ def _handle(rng: np.random.Generator, family: str, panel_w: float, panel_h: floa
         d = _draw(rng, ranges.knob)
         half = [rng.uniform(0.008, 0.013), d / 2, d / 2]
         standoff, axis = rng.uniform(0.025, 0.04), "z"
+    elif family == "fin":
+        half = [rng.uniform(0.035, 0.05) / 2, rng.uniform(0.012, 0.02) / 2,
+                min(rng.uniform(0.06, 0.14), 0.7 * panel_h) / 2]
+        standoff, axis = 0.0, "y"
     else:
         raise ValueError(family)
     # Placement on the front panel: centred, or near the top edge for shallow-reach pulls.
@@ -225,6 +233,12 @@ def generate(cid: str) -> CabinetSpec:
                 width=round(panel_w, 4), height=round(panel_h, 4), depth=round(tray, 4),
                 travel=round(_draw(rng, ranges.travel) * tray, 4),
                 handle=_handle(rng, family, panel_w, panel_h, ranges)))
+    if ranges is OOD:
+        # Drawn from a stream of its own, so that the other draws (and the cabinets without fins) stay as they were.
+        fin_rng = _rng_for(cid + "/fin")
+        if fin_rng.random() < FIN_SHARE:
+            for d in drawers:
+                d.handle = _handle(fin_rng, "fin", d.width, d.height, ranges)
     body = BODY_COLORS[int(rng.integers(len(BODY_COLORS)))]
     front = BODY_COLORS[int(rng.integers(len(BODY_COLORS)))] if rng.random() < 0.4 else body
     return CabinetSpec(
@@ -264,7 +278,7 @@ def problems(spec: CabinetSpec) -> list[str]:
         hz = d.z + h.z
         if not REACH_Z[0] <= hz <= REACH_Z[1]:
             out.append(f"drawer {i}: handle height {hz:.2f} m outside the robot's reach {REACH_Z}")
-        if h.family not in HANDLE_FAMILIES:
+        if h.family not in HANDLE_FAMILIES + OOD_HANDLE_FAMILIES:
             out.append(f"drawer {i}: unknown handle family {h.family}")
     return out
 

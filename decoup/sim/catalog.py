@@ -115,6 +115,10 @@ def catalog_for(cab_cfg) -> Catalog:
 
 
 THIRD_PARTY = ("libero", "mjcf")  # sources whose cabinets are all test cabinets
+DEFAULT_SET = "default"
+# The cabinet sets a skill is reported on, with the overrides that select each: the default catalog (train, val,
+# test), the out-of-distribution family and LIBERO's cabinets (both test only; LIBERO needs the [libero] extra).
+CABINET_SETS = {DEFAULT_SET: {}, "ood": {"cabinets.catalog": "ood"}, "libero": {"cabinets.source": "libero"}}
 
 
 def _mjcf_select(cab_cfg):

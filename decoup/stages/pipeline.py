@@ -1,7 +1,8 @@
 """`decoup pipeline`: the whole experiment on one configuration, each step skipped when it is up to date.
 
     train-rl (floating gripper) [+ train-rl (SAC-robot)] -> collect (train split) [+ collect (val split)]
-        -> train-vision [-> collect demonstrations -> train-il bc|bcq] -> eval (each variant x split) -> report
+        -> train-vision [-> collect demonstrations -> train-il bc|bcq]
+        -> eval (each variant x split, and the test cabinets of pipeline.cabinet_sets) -> report
 
 The IL baselines (bc-robot, bcq-robot) run only when pipeline.variants names them.
 
@@ -114,11 +115,34 @@ COLLECT = COLLECT_KEYS
 EVAL = ("seed", "cabinets", "robot", "controller", "sim", "eval")
 
 
+def evaluations(cfg, console: Console | None = None) -> list[tuple[str, dict]]:
+    """(name, overrides) of the cabinets each variant is evaluated on: the configured splits of the default
+    catalog, then the test split of each further cabinet set. LIBERO is left out, with a note, when its extra is
+    not installed; any other set that cannot be loaded is an error."""
+    out = [(split, {"cabinets.split": split}) for split in cfg.pipeline.splits]
+    for name in cfg.pipeline.cabinet_sets:
+        if name not in catalog.CABINET_SETS or name == catalog.DEFAULT_SET:
+            raise UserError(f"unknown cabinet set '{name}' in pipeline.cabinet_sets",
+                            f"use a list of {', '.join(s for s in catalog.CABINET_SETS if s != catalog.DEFAULT_SET)}")
+        over = {**catalog.CABINET_SETS[name], "cabinets.split": "test"}
+        if name == "libero":
+            from decoup.sim import libero
+
+            try:
+                libero.asset_dir()
+            except UserError as exc:
+                if console is not None:
+                    console.print(f"[pipeline] libero: skipped ({exc.cause}; {exc.fix})", markup=False)
+                continue
+        out.append((f"test ({name})", over))
+    return out
+
+
 def check(cfg) -> None:
-    """Everything that can fail before the first step: the skill's training cabinets, the splits to evaluate."""
+    """Everything that can fail before the first step: the skill's training cabinets, the cabinets to evaluate."""
     train_rl.check(derive(cfg, {"cabinets.split": "train"}))
-    for split in cfg.pipeline.splits:
-        catalog.select(derive(cfg, {"cabinets.split": split}).cabinets)
+    for _, over in evaluations(cfg):
+        catalog.select(derive(cfg, over).cabinets)
 
 
 def disk_needed(cfg) -> int:
@@ -131,7 +155,7 @@ def disk_needed(cfg) -> int:
 def run(cfg) -> int:
     check(cfg)
     p = Pipeline(cfg)
-    variants, splits = list(cfg.pipeline.variants), list(cfg.pipeline.splits)
+    variants = list(cfg.pipeline.variants)
     train = dict(**{"cabinets.split": "train"})
     policy = p.run(Step("train-rl", "train_rl", POLICY, TRAIN, train | {"rl.agent": "floating_gripper"},
                          unread=TRAIN_UNREAD))
@@ -164,8 +188,8 @@ def run(cfg) -> int:
             il[algo] = p.run(Step(f"train-il {algo}", "train_il", IL_POLICY, ("seed", "il"),
                                   {"il.algo": algo, "il.dataset": demos}, dict(dataset=demos)))
     for variant in variants:
-        for split in splits:
-            over = {f"eval.{k}": v for k, v in VARIANT_OVERRIDES[variant].items()} | {"cabinets.split": split}
+        for where, cabinets in evaluations(cfg, p.console if variant == variants[0] else None):
+            over = {f"eval.{k}": v for k, v in VARIANT_OVERRIDES[variant].items()} | cabinets
             if variant in IL_VARIANTS:
                 art = il[variant.split("-")[0]]
                 over["eval.il_policy"], parents = art, {IL_POLICY: art}
@@ -175,7 +199,7 @@ def run(cfg) -> int:
             if variant.endswith("-v"):
                 over["eval.vision"] = vision
                 parents[VISION] = vision
-            p.run(Step(f"eval {variant} {split}", "evaluate", RESULTS, EVAL, over, parents))
+            p.run(Step(f"eval {variant} {where}", "evaluate", RESULTS, EVAL, over, parents))
     if cfg.pipeline.report:
         importlib.import_module("decoup.stages.report").run(cfg)
     Console().print(f"pipeline: {len(p.ran)} steps run, {len(p.skipped)} up to date")

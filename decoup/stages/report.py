@@ -24,6 +24,7 @@ from rich.table import Table
 from decoup import config
 from decoup.artifacts import DATASET, IL_POLICY, POLICY, REPORT, RESULTS, Artifact, ArtifactStore
 from decoup.errors import UserError
+from decoup.sim.catalog import CABINET_SETS, DEFAULT_SET
 from decoup.sim.joints import ARM_JOINTS
 from decoup.stats import mean_ci95, wilson
 from decoup.variants import IL_VARIANTS, TRACKED, TRUE_STATE_SKILL, VARIANTS, VISION_VARIANTS
@@ -73,6 +74,7 @@ class Result:
     # Evaluation settings off their defaults (e.g. controller.track=reached, eval.open_margin=0): an experiment, kept
     # out of the main tables and never grouped with the default runs.
     changed: tuple[tuple[str, object], ...] = ()
+    cabinets: str = DEFAULT_SET  # the cabinets evaluated on: a key of CABINET_SETS, or another source's name
 
     @property
     def learned(self) -> bool:
@@ -82,7 +84,7 @@ class Result:
     def group(self) -> tuple:
         """Results of one group are one measurement: the newest wins (two evaluations of a policy count once)."""
         return (self.variant, self.controller, self.split, self.train_size, self.split_id, self.locked, self.learned,
-                self.recipe, self.seed, self.changed)
+                self.recipe, self.seed, self.changed, self.cabinets)
 
     @property
     def label(self) -> str:
@@ -90,7 +92,8 @@ class Result:
         locked = f", locked {','.join(self.locked)}" if self.locked else ""
         skill = "oracle" if not self.learned else f"{self.recipe} recipe, training seed {self.seed}"
         changed = "".join(f", {override_text(k, v)}" for k, v in self.changed)
-        return (f"{self.variant}{ctrl}, {self.split}, {self.train_size} cabinets, split {self.split_id}{locked}, "
+        where = "" if self.cabinets == DEFAULT_SET else f" ({self.cabinets})"
+        return (f"{self.variant}{ctrl}, {self.split}{where}, {self.train_size} cabinets, split {self.split_id}{locked}, "
                 f"{skill}{changed}")
 
     @property
@@ -98,6 +101,11 @@ class Result:
         """Counts for Tables I/II and Fig. 5: a learned skill, the full robot under the paper's QP controller."""
         return self.learned and not self.locked and not self.changed and (
             self.variant not in TRACKED or self.controller == "qp")
+
+    @property
+    def standard(self) -> bool:
+        """On the default catalog's cabinets: what the tables other than Table I's unseen columns compare."""
+        return self.cabinets == DEFAULT_SET
 
     @property
     def members(self) -> tuple[Result, ...]:
@@ -116,7 +124,7 @@ def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, 
 
 
 # Evaluation settings that define an experiment when off their default, and the variants that read them.
-SETTINGS = {"cabinets.catalog": VARIANTS, "controller.track": TRACKED, "robot.base": TRACKED,
+SETTINGS = {"cabinets.scale": VARIANTS, "controller.track": TRACKED, "robot.base": TRACKED,
             "eval.open_margin": VISION_VARIANTS, "eval.handle_offset": TRUE_STATE_SKILL,
             "eval.handle_noise": TRUE_STATE_SKILL}
 
@@ -132,9 +140,20 @@ def override_text(key: str, value) -> str:
     return f"{key}={shown}"
 
 
+def cabinet_set(cfg: dict) -> str:
+    """Which cabinets an evaluation ran on: the procedural catalog's name, or the source (libero, mjcf, partnet)."""
+    c = cfg.get("cabinets", {})
+    source = c.get("source", "procedural")
+    return c.get("catalog", "default") if source == "procedural" else source
+
+
 def _changed(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
     default = _defaults()
     out = []
+    if cabinet_set(cfg) not in CABINET_SETS:  # e.g. a generated family or a user's MJCF files: an experiment
+        c = cfg.get("cabinets", {})
+        out.append(("cabinets.source" if c.get("source", "procedural") != "procedural" else "cabinets.catalog",
+                    cabinet_set(cfg)))
     for key, variants in SETTINGS.items():
         section, name = key.split(".")
         value = cfg.get(section, {}).get(name, default[section][name])
@@ -148,7 +167,8 @@ def _result(art: Artifact, store: ArtifactStore) -> Result:
     r = Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
                split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
                locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"], skill=info["skill"],
-               changed=_changed(art.manifest.get("config", {}), info["variant"]))
+               changed=_changed(art.manifest.get("config", {}), info["variant"]),
+               cabinets=cabinet_set(art.manifest.get("config", {})))
     if not r.learned:
         return r
     kind = IL_POLICY if r.variant in IL_VARIANTS else POLICY
@@ -274,20 +294,29 @@ def _paper_cells(ref: tuple | None) -> list[str]:
 # ---- sections --------------------------------------------------------------------------------------------
 SPLIT_HEADER = ["train success", "test success", "train length", "test length"]
 PAPER_HEADER = ["paper success (train / test)", "paper length (train / test)"]
+UNSEEN = [(s, f"{s} success") for s in CABINET_SETS if s != DEFAULT_SET]  # Table I's further test columns
 
 
 def table_i(results: list[Result], prov: Provenance) -> tuple[list[str], list[list[str]]]:
     """Header and rows of Table I: learned skills on the fixed split with all 15 training cabinets, a row per
-    variant and recipe."""
+    variant and recipe; beside the test split, the test columns of the other cabinet sets (ood, libero)."""
     pool = [r for r in results if r.main and r.train_size == 15 and r.split_id == 0 and r.split in ("train", "test")]
     rows = []
     for v in VARIANTS:
         for recipe in sorted({r.recipe for r in find(pool, variant=v)}):
-            train = _one(pool, variant=v, recipe=recipe, split="train")
-            test = _one(pool, variant=v, recipe=recipe, split="test")
-            rows.append([v, recipe, *_split_cells(prov, f"Table I, {v}, {recipe}", train, test),
-                         *_paper_cells(PAPER_TABLE_I[v])])
-    return ["variant", "recipe", *SPLIT_HEADER, "n (train / test)", *PAPER_HEADER], rows
+            std = [r for r in pool if r.standard]
+            train = _one(std, variant=v, recipe=recipe, split="train")
+            test = _one(std, variant=v, recipe=recipe, split="test")
+            others = [_one(pool, variant=v, recipe=recipe, split="test", cabinets=s) for s, _ in UNSEEN]
+            for r, (s, _) in zip(others, UNSEEN):
+                if r is not None:
+                    prov.cite(f"Table I, {v}, {recipe}, {s}", r)
+            cells = _split_cells(prov, f"Table I, {v}, {recipe}", train, test)
+            rows.append([v, recipe, *cells[:2], *(fmt_success(r) for r in others), *cells[2:4],
+                         " / ".join(fmt_n(r) for r in (train, test, *others)), *_paper_cells(PAPER_TABLE_I[v])])
+    names = " / ".join(["train", "test", *(s for s, _ in UNSEEN)])
+    return ["variant", "recipe", *SPLIT_HEADER[:2], *(h for _, h in UNSEEN), *SPLIT_HEADER[2:], f"n ({names})",
+            *PAPER_HEADER], rows
 
 
 def section_table_i(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -306,13 +335,14 @@ def section_table_i(header: list[str], rows: list[list[str]]) -> list[str]:
 def section_oracle(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## The scripted oracle", ""]
     pool = sorted((r for r in results if not r.learned),
-                  key=lambda r: (r.variant, str(r.controller), r.split, r.train_size, r.split_id, r.locked))
+                  key=lambda r: (r.variant, str(r.controller), r.cabinets, r.split, r.train_size, r.split_id, r.locked))
     if not pool:
         return lines + ["No results of the oracle skill: `decoup eval policy=oracle` makes one.", ""]
     rows = []
     for r in pool:
         prov.cite(f"oracle, {r.label}", r)
-        rows.append([r.variant, r.controller or "—", ",".join(r.locked) or "—", r.split, fmt_success(r), fmt_n(r),
+        split = r.split if r.standard else f"{r.split} ({r.cabinets})"
+        rows.append([r.variant, r.controller or "—", ",".join(r.locked) or "—", split, fmt_success(r), fmt_n(r),
                      fmt(r.agg.get("mean_length"), r.agg.get("mean_length_ci95"), 1)])
     return lines + ["The privileged scripted opener as the skill (it reads the simulator): an upper reference, not "
                     "a learned result.", ""] + \
@@ -353,7 +383,7 @@ def section_train_size(results: list[Result], out: Path, prov: Provenance) -> li
     from decoup.viz.report_figures import train_size_curve
 
     lines = ["## Training-set size (Fig. 5)", ""]
-    pool = [r for r in results if r.main and r.split == "test" and r.split_id == 0]
+    pool = [r for r in results if r.main and r.standard and r.split == "test" and r.split_id == 0]
     if len({r.train_size for r in pool}) < 2:
         return lines + ["Fewer than two training-set sizes evaluated on the test cabinets: train with "
                         "`decoup train-rl --train-size 5` (and 10) and run `decoup eval --split test --train-size 5 "
@@ -389,7 +419,7 @@ def _bar(r: Result) -> tuple[float, float]:
 
 def section_table_ii(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## Random splits (Table II)", ""]
-    pool = [r for r in results if r.main and r.train_size == 15 and r.split_id in (1, 2, 3)
+    pool = [r for r in results if r.main and r.standard and r.train_size == 15 and r.split_id in (1, 2, 3)
             and r.split in ("train", "test")]
     rows = []
     for k in (1, 2, 3):
@@ -420,8 +450,8 @@ def _ablation_rows(results: list[Result], prov: Provenance, where: str, keys: li
 
 def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## Controllers and the constrained robot", ""]
-    pool = [r for r in results if r.learned and not r.changed and r.variant == "robot-s" and r.train_size == 15
-            and r.split_id == 0]
+    pool = [r for r in results if r.learned and r.standard and not r.changed and r.variant == "robot-s"
+            and r.train_size == 15 and r.split_id == 0]
     free = [r for r in pool if not r.locked]
     order = {c: i for i, c in enumerate(CONTROLLERS)}
     controllers = sorted({r.controller for r in free}, key=lambda c: (order.get(c, len(order)), str(c)))
@@ -453,9 +483,9 @@ def section_experiments(results: list[Result], prov: Provenance) -> list[str]:
     if not changed:
         return lines + ["None: every result used the default evaluation settings.", ""]
     rows = []
-    keys = sorted({(r.variant, r.split, r.recipe, r.train_size, r.split_id) for r in changed})
-    for v, split, recipe, size, sid in keys:
-        cell = dict(variant=v, split=split, recipe=recipe, train_size=size, split_id=sid, locked=())
+    keys = sorted({(r.variant, r.split, r.recipe, r.train_size, r.split_id, r.cabinets) for r in changed})
+    for v, split, recipe, size, sid, cabs in keys:
+        cell = dict(variant=v, split=split, recipe=recipe, train_size=size, split_id=sid, locked=(), cabinets=cabs)
         for setting, rs in [("defaults", [r for r in find(results, **cell) if r.learned and not r.changed])] + \
                 sorted(((", ".join(override_text(k, x) for k, x in c), find(changed, changed=c, **cell))
                         for c in {r.changed for r in find(changed, **cell)}), key=lambda t: t[0]):
@@ -483,7 +513,8 @@ def section_joint_velocities(results: list[Result], out: Path, prov: Provenance,
     lines = ["## Joint velocities (Fig. 6)", ""]
     traces = {}
     for v in ("robot-s", "sac-robot"):
-        pool = [r for r in results if r.variant == v and r.main and r.train_size == 15 and r.split_id == 0]
+        pool = [r for r in results if r.variant == v and r.main and r.standard and r.train_size == 15
+                and r.split_id == 0]
         for r in sorted(pool, key=lambda r: r.split != "test"):  # the unseen cabinets first
             t = _traces(r)
             if t is not None:
