@@ -13,9 +13,10 @@ import argparse
 import numpy as np
 from scipy.optimize import linprog
 
+from decoup import config
 from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import N_ARM, N_BASE, WholeBodyController
-from decoup.sim.mobile_panda import REST_ARM, REST_LIFT
+from decoup.sim.robots import model_of
 
 
 def edge(J, d, lo, hi) -> float:
@@ -45,14 +46,17 @@ def main() -> None:
     ap.add_argument("--directions", type=int, default=10)
     ap.add_argument("--scale", type=float, default=1.001)
     a = ap.parse_args()
-    kin = RobotKinematics()
+    model = model_of(config.load([]))
+    kin = RobotKinematics(model)
+    rest = np.array([dict(model.rest)[j] for j in model.arm_joints])
+    lift = dict(model.rest)[model.base_joints[3]]
     limit = np.r_[1.0, 1.0, 1.5, 0.5, np.full(7, np.pi)] * 0.95
     ctrl = WholeBodyController(limit)
     lo, hi = ctrl.bounds()
     rng = np.random.default_rng(0)
     rows = {z: ([], []) for z in (True, False)}
     for _ in range(a.configs):
-        q = np.r_[0.0, 0.0, rng.uniform(-np.pi, np.pi), REST_LIFT, REST_ARM + rng.normal(0, 0.3, N_ARM)]
+        q = np.r_[0.0, 0.0, rng.uniform(-np.pi, np.pi), lift, rest + rng.normal(0, 0.3, len(rest))]
         q[N_BASE:] = np.clip(q[N_BASE:], kin.lower[N_BASE:] + 0.05, kin.upper[N_BASE:] - 0.05)
         J = kin.jacobian(q)
         for _ in range(a.directions):

@@ -13,8 +13,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from decoup import config
 from decoup.artifacts import ArtifactStore
-from decoup.sim.joints import ARM_JOINTS
+from decoup.sim.robots import model_of
 
 
 def main():
@@ -30,7 +31,7 @@ def main():
     out = Path(args.outputs or tempfile.mkdtemp(prefix="decoup-robot-"))
     runs = [(c, None) for c in args.controllers.split(",") if c]
     if args.locked:
-        runs += [("qp", j) for j in ARM_JOINTS]
+        runs += [("qp", j) for j in model_of(config.load(args.overrides)).arm_joints]
     base = [sys.executable, "-m", "decoup.cli.main", "eval", "--agent", "robot", f"policy={args.policy}",
             f"split={args.split}", f"eval.episodes={args.episodes}", f"outputs_dir={out}", *args.overrides]
     rows = []

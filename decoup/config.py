@@ -73,19 +73,42 @@ class CameraConfig:
 
 
 @dataclass
+class RobotModelConfig:
+    """A robot as data: its URDF and what the code needs to know of it. Each robot's values live in
+    conf/robot/<name>.yaml (`decoup robots list`); decoup/sim/robots.py reads them, and nothing else names a joint."""
+
+    urdf: str = ""  # a URDF under mani_skill's assets (e.g. robots/fetch/fetch.urdf), or an absolute path
+    graft: dict[str, str] = field(default_factory=dict)  # a hand put on the arm's flange (decoup/sim/robots.py)
+    base_joints: list[str] = field(default_factory=list)  # x, y, yaw, lift: the QP's base group
+    arm_joints: list[str] = field(default_factory=list)  # the QP's arm group
+    finger_joints: list[str] = field(default_factory=list)  # two prismatic fingers
+    finger_links: list[str] = field(default_factory=list)
+    # Each finger's pad line (two points, its link frame): where the task looks for the handle between the fingers.
+    finger_pads: list[list[float]] = field(default_factory=list)
+    finger_range: list[float] = field(default_factory=list)  # finger joint positions where the skill's are 0, 0.04
+    held_joints: dict[str, float] = field(default_factory=dict)  # joints outside the QP, held at a position
+    hand_link: str = ""
+    # The skill's hand frame (the floating gripper's panda_hand) in hand_link's frame: x, y, z, qw, qx, qy, qz.
+    hand_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    camera_mount: str = ""  # the link the body cameras stand on (moves with the base, not the lift)
+    rest: dict[str, float] = field(default_factory=dict)  # lift and arm positions with the hand at the skill's start
+
+
+@dataclass
 class RobotConfig:
     name: str = "mobile_panda"
     arm_vel_limit: float = 3.141592653589793  # rad/s, the paper's joint velocity limit
     # x, y (m/s), yaw (rad/s), lift (m/s)
     base_vel_limit: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5, 0.5])
     camera: CameraConfig = field(default_factory=CameraConfig)
-    locked_joints: list[str] = field(default_factory=list)  # e.g. [right_panda_joint4]: zero velocity bounds
+    locked_joints: list[str] = field(default_factory=list)  # QP joints (the robot file's names) held at zero velocity
     # The floating world the robot follows: its virtual joints' velocity drive (damping, force limit); empty = the
     # drive the skill trained with (rl.floating_drive).
     reference_drive: list[float] = field(default_factory=list)
     # holonomic: the base slides in any direction and turns (the paper's mobile Panda) | diff_drive: it moves along
     # its heading and turns, like a base on two wheels (a hard constraint in the whole-body QP)
     base: str = "holonomic"
+    model: RobotModelConfig = field(default_factory=RobotModelConfig)
 
 
 @dataclass
@@ -128,10 +151,10 @@ class OracleConfig:
 
 @dataclass
 class RLConfig:
-    """SAC on the floating gripper (agent=mobile_panda: the SAC-robot baseline)."""
+    """SAC on the floating gripper (agent=<the robot's name>: the SAC-robot baseline on that robot)."""
 
     agent: str = option("floating_gripper",
-                        "floating_gripper (the paper's skill) | mobile_panda (the SAC-robot baseline)")
+                        "floating_gripper (the paper's skill) | the robot's name, e.g. mobile_panda (SAC-robot)")
     total_steps: int = option(60_000, "env steps to train for")
     warmup_steps: int = 5_000  # uniformly random actions before learning starts
     frames_per_batch: int = 100  # env steps collected between update phases
@@ -149,7 +172,7 @@ class RLConfig:
     reward_shift: float = -1.0
     # Beyond the paper: scripted-oracle episodes kept in a second buffer; each batch draws demo_ratio from it
     # (RLPD's symmetric sampling). Their env steps count toward total_steps. 0 = the paper's pure SAC. For
-    # SAC-robot (rl.agent=mobile_panda) the robot performs the oracle through the whole-body QP (decoup/rl/demos.py).
+    # SAC-robot (rl.agent=<robot>) the robot performs the oracle through the whole-body QP (decoup/rl/demos.py).
     demo_episodes: int = 100
     demo_ratio: float = 0.5
     critic_layer_norm: bool = True  # LayerNorm in the Q networks (RLPD: curbs over-estimation off the data)
@@ -177,7 +200,7 @@ class RLConfig:
 class EvalConfig:
     """`decoup eval`: a skill (policy artifact or the oracle) on the floating gripper (ee) or the robot."""
 
-    agent: str = option("robot", "ee (the floating gripper) | robot (the mobile Panda tracking it)")
+    agent: str = option("robot", "ee (the floating gripper) | robot (the robot, robot=<name>, tracking it)")
     state: str = option("truth", "truth (ground-truth object state) | vision (s_o from the PointNet ensembles)")
     policy: str = option("latest", "policy artifact: run id, path, latest; or oracle")
     vision: str = option("latest", "vision artifact for --state vision: run id, path, latest")
@@ -305,10 +328,8 @@ CHOICES = {
     "sim.render_backend": ("auto", "cpu", "gpu"),
     "sim.reward_mode": ("dense", "normalized_dense", "sparse"),
     "device": ("auto", "cpu", "cuda"),
-    "rl.agent": ("floating_gripper", "mobile_panda"),
     "eval.agent": ("ee", "robot"),
     "eval.state": ("truth", "vision"),
-    "robot.name": ("mobile_panda",),  # the robot that follows the skill (decoup/sim/env.py, ROBOT_UIDS)
     "robot.base": ("holonomic", "diff_drive"),
     "controller.kind": ("qp", "qp_uniform", "ik"),
     "controller.track": ("commanded", "reached"),
@@ -361,6 +382,28 @@ def _unparsable(overrides) -> str | None:
     return None
 
 
+def _validate_robot(cfg) -> None:
+    """The robot is one of conf/robot/ (selected with robot=<name>), whole; the joints named exist."""
+    from decoup.sim import robots
+
+    name = cfg.robot.name
+    if name not in robots.names():
+        raise UserError(f"unknown robot '{name}'", f"use robot=<one of {', '.join(robots.names())}> "
+                                                   "('decoup robots list' shows them)")
+    own = OmegaConf.load(robots.conf_dir() / f"{name}.yaml").get("model", {}).get("urdf")
+    if own != cfg.robot.model.urdf:
+        raise UserError(f"robot.name={name} but the robot section holds another robot's model",
+                        f"select the robot with robot={name}, not robot.name={name}")
+    model = robots.model_of(cfg)
+    bad = [j for j in cfg.robot.locked_joints if j not in model.qp_joints]
+    if bad:
+        raise UserError(f"bad value for 'robot.locked_joints': unknown joint '{bad[0]}'",
+                        f"use names from {', '.join(model.qp_joints)}")
+    if cfg.rl.agent not in ("floating_gripper", name):
+        raise UserError(f"bad value for 'rl.agent': {cfg.rl.agent!r}",
+                        f"use floating_gripper (the skill) or the robot, {name} (SAC-robot; robot=<name> picks it)")
+
+
 def _unknown_keys(node, schema, prefix: str = "") -> list[str]:
     """Keys present in the composed config but absent from the schema (e.g. added with hydra's '+key=')."""
     out = []
@@ -368,7 +411,8 @@ def _unknown_keys(node, schema, prefix: str = "") -> list[str]:
         path = f"{prefix}{key}"
         if key not in schema:
             out.append(path)
-        elif isinstance(node[key], DictConfig) and isinstance(schema[key], DictConfig):
+        elif isinstance(node[key], DictConfig) and isinstance(schema[key], DictConfig) \
+                and OmegaConf.get_type(schema[key]) is not dict:  # a typed dict's keys are data, not schema keys
             out += _unknown_keys(node[key], schema[key], f"{path}.")
     return out
 
@@ -476,12 +520,7 @@ def validate(cfg: DictConfig) -> None:
     for key in ("handle_offset_noise", "handle_jitter_noise"):
         if not cfg.rl[key] >= 0:
             raise UserError(f"bad value for 'rl.{key}': {cfg.rl[key]}", "use a standard deviation >= 0 (m)")
-    from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS
-
-    bad = [j for j in cfg.robot.locked_joints if j not in BASE_JOINTS + ARM_JOINTS]
-    if bad:
-        raise UserError(f"bad value for 'robot.locked_joints': unknown joint '{bad[0]}'",
-                        f"use names from {', '.join(BASE_JOINTS + ARM_JOINTS)}")
+    _validate_robot(cfg)
     if not cfg.eval.seeds:
         raise UserError("bad value for 'eval.seeds': empty", "give seeds, e.g. eval.seeds=[0,1,2]")
     bad = [v for v in cfg.pipeline.variants if v not in VARIANTS]

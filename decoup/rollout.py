@@ -7,7 +7,7 @@ benchmarks. So every one of them moves the robot the same way, by the `controlle
 Bodies (`Rollout(body=...)`):
 
     ee      the skill acts on the floating gripper itself (ee-s, ee-v, the oracle stage)
-    robot   the mobile Panda follows the floating gripper through the whole-body controller (robot-s, robot-v,
+    robot   the robot (robot.name) follows the floating gripper through the whole-body controller (robot-s, robot-v,
             collect, SAC-robot's demonstrations); two worlds, `decoup/control/sync.py`
     direct  a policy drives the robot's joints itself (SAC-robot, BC-robot, BCQ-robot)
 
@@ -27,7 +27,6 @@ import numpy as np
 from decoup import threads
 from decoup.processes import raise_if_stopped
 from decoup.sim.episode import EpisodeTally
-from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS, N_BASE_ARM
 
 BODIES = ("ee", "robot", "direct")
 
@@ -52,7 +51,7 @@ def tracker(cfg, float_env, robot_env, driver):
     """The robot following `driver` in `float_env` (a `RobotTracker`), moved as the `controller` section says."""
     from decoup.control.sync import RobotTracker
 
-    c, joints = cfg.controller, BASE_JOINTS + ARM_JOINTS
+    c, joints = cfg.controller, robot_env.unwrapped.robot_model.qp_joints
     return RobotTracker(float_env, robot_env, driver, c.kind, c.lookahead_k, c.omega1, c.omega2,
                         locked=[joints.index(j) for j in cfg.robot.locked_joints], track=c.track, base=cfg.robot.base)
 
@@ -170,7 +169,7 @@ class Rollout:
             tally.add(r, info)
             if self.on_robot:
                 u = self.acting
-                trace["qdot"].append(u.agent.robot.get_qvel()[0, :N_BASE_ARM].numpy().astype(np.float32))
+                trace["qdot"].append(u.agent.qp_qvel()[0].numpy().astype(np.float32))
                 trace["ee_pos"].append(u.hand_pose()[0][0].numpy().astype(np.float32))
             for h in hooks:
                 h.after_step(self, t, out)
@@ -181,7 +180,8 @@ class Rollout:
         if self.tracker is not None:
             record |= self.tracker.log.summary()
         elif self.on_robot:
-            record["max_qdot"] = float(np.abs(trace["qdot"][:, len(BASE_JOINTS):]).max(initial=0.0))
+            n_base = len(self.acting.robot_model.base_joints)
+            record["max_qdot"] = float(np.abs(trace["qdot"][:, n_base:]).max(initial=0.0))
         if self.estimator is not None:
             record |= self.estimator.episode_errors()
         for h in hooks:

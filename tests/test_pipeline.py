@@ -13,8 +13,9 @@ from tests.conftest import DECOUP, REPO, run_cli
 
 pytestmark = pytest.mark.sim
 
+# one simulation process (rl.workers=1): no worker start-up to wait for
 ARGS = ("pipeline", "preset=smoke", "sim.max_episode_steps=20", "pipeline.variants=[ee-s,robot-v]",
-        "pipeline.splits=[test]", "pipeline.cabinet_sets=[ood]", "rl.workers=1")  # one simulation process: no worker start-up to wait for
+        "pipeline.splits=[test]", "pipeline.cabinet_sets=[ood]", "rl.workers=1")
 
 
 def test_pipeline_resumes_after_a_kill_and_skips_what_is_up_to_date(tmp_path):

@@ -4,21 +4,25 @@ infeasible, locked joints; the kinematics model against the simulator."""
 import numpy as np
 import pytest
 
+from decoup import config
 from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import N_BASE, WholeBodyController, base_motion_share
-from decoup.sim.mobile_panda import REST_ARM, REST_LIFT
+from decoup.sim.robots import model_of
+
+MODEL = model_of(config.load([]))
+REST = dict(MODEL.rest)
 
 LIMIT = np.r_[1.0, 1.0, 1.5, 0.5, np.full(7, np.pi)]
 
 
 @pytest.fixture(scope="module")
 def kin():
-    return RobotKinematics()
+    return RobotKinematics(MODEL)
 
 
 @pytest.fixture(scope="module")
 def q_rest():
-    return np.r_[-1.7, 0.1, 0.05, REST_LIFT, REST_ARM]
+    return np.r_[-1.7, 0.1, 0.05, [REST[j] for j in MODEL.lift_and_arm]]
 
 
 def _random_twists(n, scale, seed=0):

@@ -7,7 +7,7 @@ import torch
 
 from decoup import config
 from decoup.sim import floating_gripper as fg
-from decoup.sim import mobile_panda as mp
+from decoup.sim import robots
 from decoup.sim.env import make_env
 from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
 
@@ -153,7 +153,7 @@ def test_robot_rest_hand_matches_the_floating_gripper_start(robot_env):
     p, R = u.hand_pose()
     xy, yaw = u.base_xy[0], float(u.base_yaw[0])
     Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
-    want_p = np.r_[xy.numpy(), 0] + Rz @ np.array(mp.HAND_REST_IN_BASE)
+    want_p = np.r_[xy.numpy(), 0] + Rz @ np.array(fg.HAND_REST_IN_BASE)
     assert np.allclose(p[0].numpy(), want_p, atol=0.01)
     angle = np.arccos(np.clip((np.trace((Rz @ fg.ROOT_ROT).T @ R[0].numpy()) - 1) / 2, -1, 1))
     assert np.degrees(angle) < 2.0
@@ -163,8 +163,9 @@ def test_corrected_urdf_references_only_shipped_meshes():
     import re
     from pathlib import Path
 
-    text = mp.corrected_urdf().read_text()
+    model = robots.model_of(config.load([]))
+    text = model.urdf_path().read_text()
     files = re.findall(r'filename="([^"]+)"', text)
     assert files and not any(f.endswith(".dae") for f in files)
     assert all(Path(f).is_file() for f in files)
-    assert ".dae" in mp.SHIPPED_URDF.read_text()  # the reason the correction exists
+    assert ".dae" in robots.source_urdf(model.urdf).read_text()  # the reason the correction exists

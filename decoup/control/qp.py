@@ -1,9 +1,9 @@
 """The paper's whole-body QP (placo.Problem), and the two ablation controllers.
 
-    minimize  q̇ᵀ C q̇   subject to  J(q) q̇ = ẋ_ee,d   and   q̇_min <= q̇ <= q̇_max      (11 base + arm joints)
+    minimize  q̇ᵀ C q̇   subject to  J(q) q̇ = ẋ_ee,d   and   q̇_min <= q̇ <= q̇_max      (base group, arm)
 
-C = diag(c_base I4, c_arm I7). With the look-ahead flag z (can the arm alone reach the gripper's pose k steps
-ahead?): z = 1 -> c_base = ω1, c_arm = ω2 (keep the base still); z = 0 -> c_base = ω2, c_arm = ω1 (move the base).
+C = diag(c_base I4, c_arm I), the base group being x, y, yaw and lift. With the look-ahead flag z (can the arm
+alone reach the gripper's pose k steps ahead?): z = 1 -> c_base = ω1, c_arm = ω2 (keep the base still); z = 0 -> c_base = ω2, c_arm = ω1 (move the base).
 When the equality cannot hold within the bounds, the step is the closest feasible motion, in two stages: the
 least-squares tracking error within the bounds, min |J q̇ − ẋ|², fixes the nearest reachable twist ẋ* = J q̇₁;
 then the paper's QP with ẋ* as its equality picks the cheapest motion (min q̇ᵀ C q̇) among those reaching it.
@@ -30,15 +30,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-N_BASE, N_ARM = 4, 7
+N_BASE, N_ARM = 4, 7  # the base group (x, y, yaw, lift: every robot file has it) and the usual arm; the
+# controller sizes itself from its velocity limits
 CONTROLLERS = ("qp", "qp_uniform", "ik")
 BASES = ("holonomic", "diff_drive")
-YAW = 2  # the base joint that turns it: root_z_rotation_joint
+YAW = 2  # the base group's joint that turns it (x, y, yaw, lift)
 
 
 @dataclass
 class QPResult:
-    qdot: np.ndarray  # (11,)
+    qdot: np.ndarray  # (n,): the base group, then the arm
     feasible: bool  # the hard equality held
     solve_s: float
     c_base: float
@@ -77,7 +78,7 @@ class WholeBodyController:
         return (self.omega1, self.omega2) if z else (self.omega2, self.omega1)
 
     def solve(self, J: np.ndarray, xdot: np.ndarray, z: bool | None = None, q: np.ndarray | None = None) -> QPResult:
-        """Joint velocities (11) for the hand twist xdot (6) at Jacobian J; q: joint positions, for position limits."""
+        """Joint velocities (n) for the hand twist xdot (6) at Jacobian J; q: joint positions, for position limits."""
         t0 = time.perf_counter()
         c_base, c_arm = self.weights(z)
         lo, hi = self.bounds(q)
@@ -89,7 +90,7 @@ class WholeBodyController:
             qdot = np.clip(qdot, lo, hi)
             feasible = bool(np.allclose(J @ qdot, xdot, atol=1e-4))
             return QPResult(qdot, feasible, time.perf_counter() - t0, c_base, c_arm)
-        cost = np.sqrt(np.r_[np.full(N_BASE, c_base), np.full(N_ARM, c_arm)])
+        cost = np.sqrt(np.r_[np.full(N_BASE, c_base), np.full(len(self.limit) - N_BASE, c_arm)])
         feasible = True
         try:
             qdot = self._qp(J, xdot, cost, lo, hi, sideways)
@@ -106,7 +107,7 @@ class WholeBodyController:
         """The row a whose a·q̇ is the base's sideways velocity (diff_drive, given q), else None."""
         if self.base != "diff_drive" or q is None:
             return None
-        a = np.zeros(N_BASE + N_ARM)
+        a = np.zeros(len(self.limit))
         a[:2] = -np.sin(q[YAW]), np.cos(q[YAW])
         return a
 
@@ -114,7 +115,8 @@ class WholeBodyController:
         """min q̇ᵀ diag(cost²) q̇ s.t. J q̇ = xdot, within the bounds; cost None: min |J q̇ − xdot|² instead.
         sideways: a row whose product with q̇ must be 0 (a base that cannot slide)."""
         problem = self.placo.Problem()
-        x = problem.add_variable(N_BASE + N_ARM)
+        n = len(self.limit)
+        x = problem.add_variable(n)
         if sideways is not None:
             problem.add_constraint(x.expr().left_multiply(sideways[None]) == np.zeros(1)).configure("hard")
         track = problem.add_constraint(x.expr().left_multiply(J) == xdot)
@@ -122,7 +124,7 @@ class WholeBodyController:
             track.configure("soft", 1.0)
         else:
             track.configure("hard")
-            problem.add_constraint(x.expr().left_multiply(np.diag(cost)) == np.zeros(N_BASE + N_ARM)).configure(
+            problem.add_constraint(x.expr().left_multiply(np.diag(cost)) == np.zeros(n)).configure(
                 "soft", 1.0)
         problem.add_constraint(x.expr() <= hi)
         problem.add_constraint(x.expr() >= lo)

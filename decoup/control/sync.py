@@ -1,4 +1,4 @@
-"""Two worlds, one skill: the floating gripper acts in its own simulation, the mobile Panda follows in another.
+"""Two worlds, one skill: the floating gripper acts in its own simulation, the robot follows in another.
 
 Clocks: both envs step at the same control rate (dt = 0.05 s); robot step t and floating step t are the same
 instant. Frames: both worlds share one world frame (cabinet at the origin, robot root at the origin, its base a
@@ -32,8 +32,7 @@ from scipy.spatial.transform import Rotation
 from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import N_BASE, YAW, WholeBodyController, base_motion_share
 from decoup.sim.floating_gripper import DecoupFloatingGripper as FG
-from decoup.sim.joints import N_BASE_ARM
-from decoup.sim.mobile_panda import VEL_CAP_MARGIN
+from decoup.sim.robots import VEL_CAP_MARGIN
 
 
 class PolicyDriver:
@@ -159,14 +158,11 @@ def mirror(float_u, robot_u) -> None:
     float_u.cabinet.set_qvel(robot_u.cabinet.get_qvel())
     p, R = robot_u.hand_pose()
     q6 = FG.qpos_for_pose(p, R)
-    hand = robot_u.agent.hand
-    # PhysX reports a link's linear velocity at its centre of mass; the virtual joints move the hand's origin.
-    com_offset = (hand.pose.to_transformation_matrix()[:, :3, :3] @ hand.cmass_local_pose.p[..., None])[..., 0]
-    v_origin = hand.linear_velocity - torch.cross(hand.angular_velocity, com_offset, dim=1)
-    qd6 = FG.joint_velocity_for_twist(q6, v_origin, hand.angular_velocity)
-    rq, rqd = robot_u.agent.robot.get_qpos(), robot_u.agent.robot.get_qvel()
-    float_u.agent.robot.set_qpos(torch.cat([q6, rq[:, -2:]], 1))
-    float_u.agent.robot.set_qvel(torch.cat([qd6, rqd[:, -2:]], 1))
+    v_origin, w = robot_u.agent.hand_origin_velocity()  # the virtual joints move the hand frame's origin
+    qd6 = FG.joint_velocity_for_twist(q6, v_origin, w)
+    fq, fqd = robot_u.agent.skill_fingers()
+    float_u.agent.robot.set_qpos(torch.cat([q6, fq], 1))
+    float_u.agent.robot.set_qvel(torch.cat([qd6, fqd], 1))
 
 
 def pose_error(p_a, R_a, p_b, R_b) -> tuple[float, float]:
@@ -211,9 +207,10 @@ class RobotTracker:
         self.fe, self.re = float_env.unwrapped, robot_env.unwrapped
         self.robot_env = robot_env
         self.driver, self.k, self.kind, self.track = driver, k, controller, track
-        self.kin = RobotKinematics()
+        self.kin = RobotKinematics(self.re.robot_model)
         lim = self.re.robot_limits
-        self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(7, float(lim["arm"]))]
+        n_arm = len(self.re.robot_model.arm_joints)
+        self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(n_arm, float(lim["arm"]))]
         self.dt = 1.0 / self.re.control_freq
         self.ctrl = WholeBodyController(self.limit * VEL_CAP_MARGIN, controller, omega1, omega2, locked=locked,
                                         position_limits=(self.kin.lower, self.kin.upper), dt=self.dt, base=base)
@@ -251,7 +248,7 @@ class RobotTracker:
         re, fe = self.re, self.fe
         mirror(fe, re)
         q6 = fe.agent.robot.get_qpos()[0, :6].numpy().astype(float)  # the floating hand where the robot's is
-        q = re.agent.robot.get_qpos()[0, :N_BASE_ARM].numpy().astype(float)
+        q = re.agent.qp_qpos()[0].numpy().astype(float)
         z = self.look_ahead(q) if self.kind == "qp" else None
         action_f = self.driver.act(fe, self._float_obs())
         fe.step(action_f)
@@ -265,12 +262,12 @@ class RobotTracker:
         self.last_problem = (J, np.r_[v, w], z, q)  # what the controller solved this step (benchmarks/qp.py)
         action = torch.cat([torch.as_tensor(res.qdot / np.maximum(self.limit, 1e-9), dtype=torch.float32).clamp(-1, 1),
                             action_f[0, -2:].float()])[None]
-        self.last_action = action  # the robot's 13-D normalized action: what demonstrations record
+        self.last_action = action  # the robot's normalized action (base, arm, fingers): what demonstrations record
         out = self.robot_env.step(action)
         # Metrics of this step.
         p_r, R_r = (x[0].numpy().astype(float) for x in re.hand_pose())
         pe, rerr = pose_error(p_h, R_h, p_r, R_r)  # against the pose the floating hand reached: its motion
-        qd = re.agent.robot.get_qvel()[0, :N_BASE_ARM].numpy()
+        qd = re.agent.qp_qvel()[0].numpy()
         self._observe(out[0])
         log = self.log
         log.pos_err_cm.append(pe)
@@ -281,7 +278,7 @@ class RobotTracker:
         log.sigma_min.append(float(np.linalg.svd(J[:, N_BASE:], compute_uv=False).min()))
         log.solve_s.append(res.solve_s)
         log.base_share.append(base_motion_share(J, res.qdot))
-        yaw = float(re.agent.robot.get_qpos()[0, YAW])
+        yaw = float(re.agent.qp_qpos()[0, YAW])
         log.sideways.append(float(-np.sin(yaw) * qd[0] + np.cos(yaw) * qd[1]))
         log.feasible.append(res.feasible)
         if z is not None:

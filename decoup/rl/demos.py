@@ -51,7 +51,7 @@ def record(env, episodes: int, seed: int, max_steps: int, on_episode=None) -> Te
 
 @torch.no_grad()
 def record_robot(env, cabinets, episodes: int, seed: int, max_steps: int, on_episode=None) -> TensorDict:
-    """As `record`, for the mobile Panda (`env` a DrawerEnv of agent mobile_panda): the robot's transitions while it
+    """As `record`, for the robot (`env` a DrawerEnv of the configured robot): the robot's transitions while it
     tracks the oracle (`decoup.rollout`, moved as the `controller` section says), with the env's reward shift and
     handle noise."""
     from decoup.rollout import Rollout

@@ -31,8 +31,6 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from decoup.sim.state import LAYOUTS
-
 
 class DrawerEnv(EnvBase):
     def __init__(self, cfg, agent: str = "floating_gripper", cabinets=None, reward_shift: float = -1.0,
@@ -50,7 +48,7 @@ class DrawerEnv(EnvBase):
         act_dim = self._env.unwrapped.single_action_space.shape[-1]
         self.handle_noise = tuple(float(v) for v in handle_noise)
         self.execution_noise = float(execution_noise) if agent == "floating_gripper" else 0.0  # the robot has its own
-        sl = next(lay for lay in LAYOUTS.values() if lay.dim == obs_dim).slices
+        sl = self._env.unwrapped.state_layout.slices
         self._handle_xyz = [sl[f].start + i for f in ("handle_pose", "handle_open_pose") for i in range(3)]
         self._offset = torch.zeros(n, 3)
         self.observation_spec = Composite(

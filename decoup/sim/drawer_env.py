@@ -34,8 +34,9 @@ from mani_skill.utils.structs.types import SimConfig
 
 from decoup.sim import floating_gripper as fg
 from decoup.sim.cabinets import CabinetSpec
-from decoup.sim.mobile_panda import HAND_REST_IN_BASE, ROBOT_COLLISION_BIT
-from decoup.sim.state import LAYOUTS
+from decoup.sim.floating_gripper import HAND_REST_IN_BASE
+from decoup.sim.robots import ROBOT_COLLISION_BIT, RobotModel
+from decoup.sim.state import LAYOUT, robot_layout
 
 ENV_ID = "DecoupDrawer-v1"
 MAX_EPISODE_STEPS = 200
@@ -71,12 +72,13 @@ def box_signed_distance(p: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
 
 @register_env(ENV_ID, max_episode_steps=MAX_EPISODE_STEPS)
 class DecoupDrawerEnv(BaseEnv):
-    SUPPORTED_ROBOTS = ["decoup_floating_gripper", "decoup_mobile_panda"]
+    FLOATING = fg.DecoupFloatingGripper.uid  # any other uid is the robot of `robot_model`
     SUPPORTED_REWARD_MODES = ("dense", "normalized_dense", "sparse", "none")
 
     def __init__(self, *args, cabinets: list[CabinetSpec] | None = None, robot_uids="decoup_floating_gripper",
                  open_extent: float = 0.9, reconfiguration_freq=None, num_envs: int = 1,
-                 camera: dict, robot_limits: dict, floating_drive: tuple[float, float], **kwargs):
+                 camera: dict, robot_limits: dict, floating_drive: tuple[float, float],
+                 robot_model: RobotModel | None = None, **kwargs):
         if not cabinets:
             from decoup.sim.catalog import load_catalog
 
@@ -87,6 +89,8 @@ class DecoupDrawerEnv(BaseEnv):
         self.camera_cfg = dict(camera)  # the robot section of the configuration (decoup/sim/env.py passes it)
         self.robot_limits = dict(robot_limits)
         self.floating_drive = tuple(float(v) for v in floating_drive)
+        self.robot_model = robot_model
+        self.state_layout = LAYOUT if robot_uids == self.FLOATING else robot_layout(robot_model.dof)
         if reconfiguration_freq is None:
             reconfiguration_freq = 1 if num_envs == 1 else 0  # CPU: a new cabinet every episode
         super().__init__(*args, robot_uids=robot_uids, reconfiguration_freq=reconfiguration_freq,
@@ -101,9 +105,9 @@ class DecoupDrawerEnv(BaseEnv):
     def _default_sensor_configs(self):
         # The robot's body cameras come with its agent. The floating gripper sees through the same cameras on a
         # rig standing where the robot's base would (the ee-v variant), only when an observation needs pixels.
-        if self.robot_uids != "decoup_floating_gripper" or self.obs_mode == "state":
+        if self.robot_uids != self.FLOATING or self.obs_mode == "state":
             return []
-        from decoup.sim.mobile_panda import body_camera_configs
+        from decoup.sim.robots import body_camera_configs
 
         return body_camera_configs(self.camera_cfg, self.camera_rig)
 
@@ -117,18 +121,16 @@ class DecoupDrawerEnv(BaseEnv):
         """This world's agent: the registered class with this world's settings (drive, limits, cameras) as class
         attributes of a subclass of its own, since ManiSkill builds agents from a class; worlds of both kinds with
         other settings share a process."""
-        if self.robot_uids == "decoup_floating_gripper":
+        if self.robot_uids == self.FLOATING:
             return type("DecoupFloatingGripperWorld", (fg.DecoupFloatingGripper,), dict(drive=self.floating_drive))
-        from decoup.sim.mobile_panda import DecoupMobilePanda
+        from decoup.sim.robots import agent_class
 
-        return type("DecoupMobilePandaWorld", (DecoupMobilePanda,), dict(
-            camera=dict(self.camera_cfg), base_vel_limit=tuple(self.robot_limits["base"]),
-            arm_vel_limit=float(self.robot_limits["arm"])))
+        return agent_class(self.robot_model, self.camera_cfg, self.robot_limits["base"], self.robot_limits["arm"])
 
     def _load_agent(self, options: dict):
         if not hasattr(self, "_agent_cls"):
             self._agent_cls = self._agent_class()
-        pose = fg.DecoupFloatingGripper.root_pose() if self.robot_uids == "decoup_floating_gripper" else sapien.Pose()
+        pose = fg.DecoupFloatingGripper.root_pose() if self.robot_uids == self.FLOATING else sapien.Pose()
         uid, self.robot_uids = self.robot_uids, self._agent_cls  # ManiSkill builds an agent class given as the uid
         try:
             super()._load_agent(options, pose)
@@ -137,7 +139,7 @@ class DecoupDrawerEnv(BaseEnv):
 
     def _load_scene(self, options: dict):
         self.ground = build_ground(self.scene)
-        if self.robot_uids == "decoup_floating_gripper":
+        if self.robot_uids == self.FLOATING:
             rig = self.scene.create_actor_builder()
             rig.initial_pose = sapien.Pose()
             self.camera_rig = rig.build_kinematic(name="camera_rig")  # no shapes: carries the body cameras
@@ -209,7 +211,7 @@ class DecoupDrawerEnv(BaseEnv):
             self.cabinet.set_qvel(torch.zeros_like(qlimits[env_idx, :, 0]))
             xy, yaw = self.sample_base_pose(b)
             self.base_xy, self.base_yaw = xy, yaw
-            if self.robot_uids == "decoup_floating_gripper":
+            if self.robot_uids == self.FLOATING:
                 self._place_floating_gripper(env_idx, xy, yaw)
             else:
                 self.agent.reset_to_base_pose(env_idx, xy, yaw)
@@ -246,7 +248,7 @@ class DecoupDrawerEnv(BaseEnv):
         return self.target_link.joint.get_global_pose().to_transformation_matrix()[:, :3, 0]
 
     def hand_pose(self) -> tuple[torch.Tensor, torch.Tensor]:
-        m = self.agent.hand.pose.to_transformation_matrix()
+        m = self.agent.hand_matrix()
         return m[:, :3, 3], m[:, :3, :3]
 
     def evaluate(self) -> dict:
@@ -319,7 +321,7 @@ class DecoupDrawerEnv(BaseEnv):
         return dict()
 
     def _get_obs_extra(self, info: dict):
-        return dict(state=LAYOUTS[self.robot_uids].pack(self.state_parts(info)))
+        return dict(state=self.state_layout.pack(self.state_parts(info)))
 
     # ---- reward -------------------------------------------------------------------------------------
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):

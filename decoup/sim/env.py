@@ -6,28 +6,42 @@ import gymnasium as gym
 
 from decoup.sim.vulkan_probe import render_device_for
 
-ROBOT_UIDS = {"floating_gripper": "decoup_floating_gripper", "mobile_panda": "decoup_mobile_panda"}
+FLOATING = "floating_gripper"  # the skill's body; any other agent is the configured robot (robot.name)
 
 
 def register() -> None:
-    """Import the modules whose decorators register the agents and the task."""
+    """Import the modules whose decorators register the floating gripper and the task (robots are built per world
+    from their files: decoup/sim/robots.py)."""
     import decoup.sim.drawer_env  # noqa: F401
     import decoup.sim.floating_gripper  # noqa: F401
-    import decoup.sim.mobile_panda  # noqa: F401
 
 
-def make_env(cfg, *, agent: str = "floating_gripper", obs_mode: str = "state", cabinets=None, render_mode=None,
+def state_layout(cfg, agent: str):
+    """The state layout an agent's observations have: the floating gripper's, or the configured robot's."""
+    from decoup.sim.robots import model_of
+    from decoup.sim.state import LAYOUT, robot_layout
+
+    return LAYOUT if agent == FLOATING else robot_layout(model_of(cfg).dof)
+
+
+def make_env(cfg, *, agent: str = FLOATING, obs_mode: str = "state", cabinets=None, render_mode=None,
              num_envs: int | None = None, floating_drive=None, **kwargs):
     """`floating_drive` (damping, force limit): the floating gripper's virtual-joint drive; by default
     `rl.floating_drive`, the world a skill trains in. Worlds built for a given skill pass its own (`Policy.drive`)."""
     from decoup.sim import catalog
     from decoup.sim.drawer_env import ENV_ID
+    from decoup.sim.floating_gripper import DecoupFloatingGripper
+    from decoup.sim.robots import model_of
 
     register()
     specs = cabinets if cabinets is not None else catalog.select(cfg.cabinets)
     cam = cfg.robot.camera
+    model = None if agent == FLOATING else model_of(cfg)
+    if model is not None and agent != model.name:
+        raise ValueError(f"agent {agent!r} is not the configured robot {model.name!r}")
     args = dict(
-        cabinets=specs, robot_uids=ROBOT_UIDS[agent], obs_mode=obs_mode, reward_mode=cfg.sim.reward_mode,
+        cabinets=specs, robot_uids=DecoupFloatingGripper.uid if model is None else model.uid, robot_model=model,
+        obs_mode=obs_mode, reward_mode=cfg.sim.reward_mode,
         control_mode="pd_joint_vel", render_mode=render_mode, num_envs=num_envs or cfg.sim.num_envs,
         sim_backend=cfg.sim.backend, render_backend=render_device_for(cfg.sim.render_backend),
         open_extent=cfg.sim.open_extent, max_episode_steps=cfg.sim.max_episode_steps,

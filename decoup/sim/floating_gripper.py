@@ -29,6 +29,9 @@ FINGER_LIMITS = (-0.01, 0.04)  # m; below zero squeezes thin handles
 
 # Columns: hand x, y, z in world. Hand z (approach) = world x, hand y (finger axis) = world z.
 ROOT_ROT = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+# Where the floating gripper starts, in the frame of the robot base it stands in for (ManiSkill1's placement puts
+# that base 1.6-1.8 m from the cabinet): each robot's rest pose puts its hand here (conf/robot/*.yaml).
+HAND_REST_IN_BASE = (0.5, -0.3, 0.7)
 # Finger pad inner surface sample points, in each finger link's frame (ManiSkill1's ee coords: 10 per finger).
 FINGER_PAD_POINTS = np.stack([np.zeros(10), np.zeros(10), np.linspace(0.036, 0.054, 10)], axis=1)
 
@@ -76,6 +79,10 @@ class DecoupFloatingGripper(FloatingPandaGripper):
     def _after_init(self):
         super()._after_init()
         self.hand = self.robot.links_map["panda_hand"]
+
+    def hand_matrix(self) -> torch.Tensor:
+        """[b, 4, 4] world pose of the hand (panda_hand)."""
+        return self.hand.pose.to_transformation_matrix()
 
     def finger_points(self) -> torch.Tensor:
         """[b, 2, 10, 3] world positions of points on both finger pads' inner surfaces."""

@@ -74,12 +74,16 @@ LAYOUT = StateLayout(
     static=STATIC, dynamic=DYNAMIC,
 )
 
-# The mobile Panda acting directly (the SAC-robot baseline): s_o, then the robot's 13 joint positions and
-# velocities instead of the virtual joints.
-ROBOT_LAYOUT = StateLayout(
-    version="decoup-robot-state-v1",
-    fields=OBJECT_FIELDS + (("robot_qpos", 13), ("robot_qvel", 13), ("finger_pos", 6), ("finger_vel", 6)),
-    static=STATIC, dynamic=DYNAMIC,
-)
 
-LAYOUTS = {"decoup_floating_gripper": LAYOUT, "decoup_mobile_panda": ROBOT_LAYOUT}
+
+def robot_layout(dof: int) -> StateLayout:
+    """A robot acting directly (SAC-robot, BC-robot, BCQ-robot): s_o, then the robot's joint positions and velocities
+    (all its joints, in the simulator's order) instead of the virtual joints."""
+    return StateLayout(
+        version="decoup-robot-state-v1" if dof == 13 else f"decoup-robot-state-v1-dof{dof}",
+        fields=OBJECT_FIELDS + (("robot_qpos", dof), ("robot_qvel", dof), ("finger_pos", 6), ("finger_vel", 6)),
+        static=STATIC, dynamic=DYNAMIC,
+    )
+
+
+ROBOT_LAYOUT = robot_layout(13)  # the mobile Panda's: the robot of the IL baselines' demonstrations

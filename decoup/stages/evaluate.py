@@ -30,8 +30,7 @@ from decoup.errors import UserError
 from decoup.progress import progress
 from decoup.rollout import Hook, run_jobs
 from decoup.sim import catalog
-from decoup.sim.joints import ARM_JOINTS, BASE_JOINTS, N_BASE_ARM
-from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
+from decoup.sim.env import FLOATING, state_layout
 from decoup.stats import mean_ci95
 
 KIND = RESULTS
@@ -77,14 +76,16 @@ def _load_policy(cfg, store):
             raise UserError("eval.il_policy drives the robot from its own point cloud",
                             "evaluate it with eval.agent=robot eval.state=truth")
         pol = il_policy.load(store, cfg.eval.il_policy)
-        return pol, pol.id, "mobile_panda"
+        return pol, pol.id, cfg.robot.name
     if cfg.eval.policy == "oracle":
         return None, "oracle", "floating_gripper"
     art = store.resolve(policy_mod.KIND, cfg.eval.policy, schema_version=policy_mod.SCHEMA_VERSION)
-    agent = art.manifest.get("agent", "floating_gripper")
-    layout = ROBOT_LAYOUT if agent == "mobile_panda" else LAYOUT
-    pol = policy_mod.load(store, str(art.path), layout=layout.version)
-    if agent == "mobile_panda" and cfg.eval.agent != "robot":
+    agent = art.manifest.get("agent", FLOATING)
+    if agent != FLOATING and agent != cfg.robot.name:
+        raise UserError(f"policy {art.id} controls the robot {agent} directly (SAC-robot), not {cfg.robot.name}",
+                        f"evaluate it with robot={agent}")
+    pol = policy_mod.load(store, str(art.path), layout=state_layout(cfg, agent).version)
+    if agent != FLOATING and cfg.eval.agent != "robot":
         raise UserError(f"policy {art.id} controls the robot directly (SAC-robot)", "evaluate it with --agent robot")
     return pol, art.id, agent
 
@@ -92,7 +93,7 @@ def _load_policy(cfg, store):
 def variant_name(cfg, policy_agent: str, il_algo: str | None = None) -> str:
     if il_algo:
         return f"{il_algo}-robot"
-    if policy_agent == "mobile_panda":
+    if policy_agent != FLOATING:
         return "sac-robot"
     return f"{cfg.eval.agent}-{'v' if cfg.eval.state == 'vision' else 's'}"
 
@@ -114,13 +115,13 @@ def check(cfg, store: ArtifactStore | None = None) -> tuple[str, str]:
         upstream[POLICY] = cfg.eval.policy
     check_unseen(cfg, store, upstream)
     pol, ref, agent = _load_policy(cfg, store)
-    if moved and agent == "mobile_panda":
+    if moved and agent != FLOATING:
         raise UserError("eval.handle_offset and eval.handle_noise are for the decoupled skill (ee-s, robot-s)",
                         "evaluate SAC-robot without them")
     if cfg.eval.state == "vision":
         from decoup.vision import artifact as vision_artifact
 
-        if agent == "mobile_panda":
+        if agent != FLOATING:
             raise UserError("state=vision is for the decoupled skill (ee-v, robot-v), not SAC-robot",
                             "evaluate SAC-robot with eval.state=truth")
         if ref == "oracle":
@@ -162,7 +163,7 @@ class Evaluator:
         pol, _, agent = _load_policy(cfg, store)
         vision = cfg.eval.state == "vision"
         obs_mode = "pointcloud" if (pointcloud or vision or cfg.eval.il_policy) else "state"
-        body = "direct" if agent == "mobile_panda" else cfg.eval.agent
+        body = "direct" if agent != FLOATING else cfg.eval.agent
         estimator = None
         if vision:
             from decoup.vision import artifact as vision_artifact
@@ -199,7 +200,8 @@ class Recorder(Hook):
         r = ev.rollout
         meta = dict(variant=ev.variant, seed=s, episode=i, reset_seed=seed, cabinet=ev.specs[ci].id,
                     split=ev.cfg.cabinets.split, controller=ev.cfg.controller.kind if r.tracker else None)
-        self.rec = EpisodeRecording(stem, meta, joint_names=list(BASE_JOINTS + ARM_JOINTS) if r.on_robot else None)
+        joints = list(r.acting.robot_model.qp_joints) if r.on_robot else None
+        self.rec = EpisodeRecording(stem, meta, joint_names=joints)
 
     def after_step(self, rollout, t: int, out) -> None:
         from decoup.viz.recording import Frame
@@ -210,7 +212,7 @@ class Recorder(Hook):
         gripper = pose(rollout.floating.agent.hand) if rollout.tracker is not None else None
         pc = obs["pointcloud"] if isinstance(obs, dict) and "pointcloud" in obs else None
         points = (pc["xyz"][0].numpy(), pc["rgb"][0].numpy(), pc["mask"][0].numpy()) if pc is not None else None
-        qdot = u.agent.robot.get_qvel()[0, :N_BASE_ARM].numpy() if rollout.on_robot else None
+        qdot = u.agent.qp_qvel()[0].numpy() if rollout.on_robot else None
         self.rec.add(Frame(step=t, time_s=t / u.control_freq, hand=pose(u.agent.hand), gripper=gripper,
                            reward=float(r[0]), success=bool(info["success"][0]), joint_vel=qdot, points=points))
 

@@ -163,7 +163,7 @@ def run(cfg) -> int:
     if "sac-robot" in variants:
         # The same SAC as the skill's, demonstrations included (the robot performs them through the QP).
         sac_robot = p.run(Step("train-rl (SAC-robot)", "train_rl", POLICY, ROBOT_TRAINING_KEYS,
-                               train | {"rl.agent": "mobile_panda"}, unread=TRAIN_UNREAD))
+                               train | {"rl.agent": cfg.robot.name}, unread=TRAIN_UNREAD))
     vision = None
     if any(v.endswith("-v") for v in variants):
         skill = policy if cfg.collect.skill != "oracle" else "oracle"

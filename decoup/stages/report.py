@@ -25,7 +25,6 @@ from decoup import config
 from decoup.artifacts import DATASET, IL_POLICY, POLICY, REPORT, RESULTS, Artifact, ArtifactStore
 from decoup.errors import UserError
 from decoup.sim.catalog import CABINET_SETS, DEFAULT_SET
-from decoup.sim.joints import ARM_JOINTS
 from decoup.stats import mean_ci95, wilson
 from decoup.variants import IL_VARIANTS, TRACKED, TRUE_STATE_SKILL, VARIANTS, VISION_VARIANTS
 
@@ -75,6 +74,7 @@ class Result:
     # out of the main tables and never grouped with the default runs.
     changed: tuple[tuple[str, object], ...] = ()
     cabinets: str = DEFAULT_SET  # the cabinets evaluated on: a key of CABINET_SETS, or another source's name
+    robot: str = "mobile_panda"  # the robot of robot variants (robot.name); Table I's is the configuration default
 
     @property
     def learned(self) -> bool:
@@ -84,7 +84,7 @@ class Result:
     def group(self) -> tuple:
         """Results of one group are one measurement: the newest wins (two evaluations of a policy count once)."""
         return (self.variant, self.controller, self.split, self.train_size, self.split_id, self.locked, self.learned,
-                self.recipe, self.seed, self.changed, self.cabinets)
+                self.recipe, self.seed, self.changed, self.cabinets, self.robot)
 
     @property
     def label(self) -> str:
@@ -93,14 +93,14 @@ class Result:
         skill = "oracle" if not self.learned else f"{self.recipe} recipe, training seed {self.seed}"
         changed = "".join(f", {override_text(k, v)}" for k, v in self.changed)
         where = "" if self.cabinets == DEFAULT_SET else f" ({self.cabinets})"
-        return (f"{self.variant}{ctrl}, {self.split}{where}, {self.train_size} cabinets, split {self.split_id}{locked}, "
-                f"{skill}{changed}")
+        return (f"{self.variant}{ctrl}, {self.split}{where}, {self.train_size} cabinets, split {self.split_id}"
+                f"{locked}, {skill}{changed}")
 
     @property
     def main(self) -> bool:
         """Counts for Tables I/II and Fig. 5: a learned skill, the full robot under the paper's QP controller."""
-        return self.learned and not self.locked and not self.changed and (
-            self.variant not in TRACKED or self.controller == "qp")
+        return self.learned and not self.locked and not self.changed and self.robot == _defaults()["robot"]["name"] \
+            and (self.variant not in TRACKED or self.controller == "qp")
 
     @property
     def standard(self) -> bool:
@@ -168,7 +168,8 @@ def _result(art: Artifact, store: ArtifactStore) -> Result:
                split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
                locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"], skill=info["skill"],
                changed=_changed(art.manifest.get("config", {}), info["variant"]),
-               cabinets=cabinet_set(art.manifest.get("config", {})))
+               cabinets=cabinet_set(art.manifest.get("config", {})),
+               robot=art.manifest.get("config", {}).get("robot", {}).get("name", "mobile_panda"))
     if not r.learned:
         return r
     kind = IL_POLICY if r.variant in IL_VARIANTS else POLICY
@@ -469,7 +470,7 @@ def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
     lines += ["### robot-s with locked joints", ""]
     if not locked:
         return lines + ["No results with locked joints: run `decoup eval --agent robot "
-                        "robot.locked_joints=[right_panda_joint4]`.", ""]
+                        "robot.locked_joints=[<an arm joint of the robot file>]`.", ""]
     keys = [("none (qp)", find(free, controller="qp"))] + \
         [(f"{','.join(lj)} ({r.controller})", [r]) for lj in locked for r in find(pool, locked=lj)]
     header, rows = _ablation_rows([r for _, rs in keys for r in rs], prov, "locked joints", keys)
@@ -525,7 +526,7 @@ def section_joint_velocities(results: list[Result], out: Path, prov: Provenance,
         return lines + ["No joint-velocity traces (traces.npz) in robot-s (qp) or sac-robot results: rerun `decoup "
                         "eval --agent robot` with traces recorded.", ""]
     joint_velocities(traces, out / "joint_velocities.png", vel_limit,
-                     [j.removeprefix("right_panda_") for j in ARM_JOINTS])
+                     [f"joint {i + 1}" for i in range(ARM.stop - ARM.start)])
     rows = []
     for label, t in traces.items():
         speed = np.abs(t["qdot"][:, ARM])

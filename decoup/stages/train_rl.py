@@ -30,8 +30,7 @@ from decoup.progress import progress
 from decoup.rl import demos, monitor, sac
 from decoup.rl.policy import KIND, SCHEMA_VERSION
 from decoup.sim import catalog
-from decoup.sim.env import ROBOT_UIDS
-from decoup.sim.state import LAYOUTS
+from decoup.sim.env import state_layout
 from decoup.threads import LEARNER_THREADS, SIM_THREADS, torch_threads
 from decoup.viz.plots import learning_curve
 
@@ -313,7 +312,7 @@ def _train(cfg, store, work, console) -> int:
         trainer.train()
     finally:
         trainer.eval_env.close()
-    run_id = trainer.publish(store, LAYOUTS[ROBOT_UIDS[cfg.rl.agent]])
+    run_id = trainer.publish(store, state_layout(cfg, cfg.rl.agent))
     final = trainer.rows[-1] if trainer.rows else {}
     Console().print(f"policy: {store.root / KIND / run_id}  (env steps {trainer.counters['env_steps']}, updates "
                     f"{trainer.counters['updates']}, eval success {final.get('eval_success', float('nan')):.2f})")

@@ -1,0 +1,328 @@
+"""Robots as data: `conf/robot/<name>.yaml` (the robot section's `model`) plus a URDF, read here and nowhere else.
+
+A robot file names the joints the whole-body QP moves (a base group: x, y, yaw, lift; an arm group), the two
+fingers and their pads, joints held still (a head), the hand link and where the skill's hand frame sits on it,
+the link the body cameras stand on, and the rest pose that puts the hand where the floating gripper starts.
+Everything robot-specific the code needs comes from `RobotModel`; `decoup robots check robot=<name>` runs the
+checks a new robot needs (the URDF loads in SAPIEN and placo, the frames exist, the rest pose reaches the start,
+the cameras see the cabinet).
+
+URDFs. Mesh references become absolute paths (the shipped mobile Panda's `.dae` visuals, which are not shipped,
+become the shipped `.glb` of the same name), written once into the cache. A `graft` puts another URDF's hand on
+an arm's flange (the xArm7 with the Panda hand), generated from the shipped files the same way.
+
+Action (normalized to [-1, 1]): velocity targets of the base group and the arm, then the two finger position
+targets, the floating gripper's finger range mapped onto the robot's (`finger_range`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from decoup.errors import UserError
+
+ROBOT_COLLISION_BIT = 30  # shared with the ground only: the robot does not touch the floor, but does the cabinet
+# PhysX enforces a joint's velocity cap closely, not exactly: the kick of an impact (the hand hitting a handle at
+# speed) has passed it for one step by a few per cent. The caps sit 5% inside the configured limits, and the QP
+# bounds its commands there too (`control.sync`), so measured joint speeds stay under the limits.
+VEL_CAP_MARGIN = 0.95
+# Three cameras on the base, 1.5 m high, looking forward and down, yawed -40 / 0 / +40 degrees.
+CAMERA_HEIGHT, CAMERA_PITCH, CAMERA_YAWS = 1.5, 0.45, (-0.7, 0.0, 0.7)
+N_PAD_POINTS = 10  # per finger, ManiSkill1's count
+
+
+def conf_dir() -> Path:
+    from decoup.config import CONF_DIR
+
+    return CONF_DIR / "robot"
+
+
+def names() -> list[str]:
+    """The robots there are files for."""
+    return sorted(p.stem for p in conf_dir().glob("*.yaml"))
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    name: str
+    urdf: str
+    graft: tuple[tuple[str, str], ...]
+    base_joints: tuple[str, ...]
+    arm_joints: tuple[str, ...]
+    finger_joints: tuple[str, ...]
+    finger_links: tuple[str, ...]
+    finger_pads: tuple[tuple[float, ...], ...]
+    finger_range: tuple[float, float]
+    held_joints: tuple[tuple[str, float], ...]
+    hand_link: str
+    hand_offset: tuple[float, ...]
+    camera_mount: str
+    rest: tuple[tuple[str, float], ...]
+
+    @classmethod
+    def from_config(cls, robot_cfg) -> RobotModel:
+        m = robot_cfg.model
+        model = cls(name=str(robot_cfg.name), urdf=str(m.urdf), graft=tuple(sorted(dict(m.graft).items())),
+                    base_joints=tuple(m.base_joints), arm_joints=tuple(m.arm_joints),
+                    finger_joints=tuple(m.finger_joints), finger_links=tuple(m.finger_links),
+                    finger_pads=tuple(tuple(float(x) for x in p) for p in m.finger_pads),
+                    finger_range=tuple(float(x) for x in m.finger_range),
+                    held_joints=tuple((k, float(v)) for k, v in dict(m.held_joints).items()),
+                    hand_link=str(m.hand_link), hand_offset=tuple(float(x) for x in m.hand_offset),
+                    camera_mount=str(m.camera_mount), rest=tuple((k, float(v)) for k, v in dict(m.rest).items()))
+        model.validate()
+        model.check_urdf()
+        return model
+
+    def validate(self) -> None:
+        """The file's shape (no simulator): what `decoup robots check` cannot do without it is checked there."""
+        where = f"conf/robot/{self.name}.yaml"
+        fix = f"fix {where} (see conf/robot/mobile_panda.yaml and README 'Adding a robot')"
+        problems = []
+        if not self.urdf:
+            problems.append("no model.urdf")
+        if len(self.base_joints) != 4:
+            problems.append(f"model.base_joints has {len(self.base_joints)} joints (x, y, yaw, lift: 4)")
+        if not self.arm_joints:
+            problems.append("model.arm_joints is empty")
+        for key in ("finger_joints", "finger_links", "finger_pads", "finger_range"):
+            if len(getattr(self, key)) != 2:
+                problems.append(f"model.{key} needs 2 entries")
+        if any(len(p) != 6 for p in self.finger_pads):
+            problems.append("model.finger_pads: each pad is a line, 6 numbers (start x y z, end x y z)")
+        if not self.hand_link:
+            problems.append("no model.hand_link")
+        if len(self.hand_offset) != 7:
+            problems.append("model.hand_offset needs 7 numbers (x y z qw qx qy qz)")
+        if not self.camera_mount:
+            problems.append("no model.camera_mount")
+        missing = [j for j in self.lift_and_arm if j not in dict(self.rest)]
+        if missing:
+            problems.append(f"model.rest lacks {missing[0]}")
+        if problems:
+            raise UserError(f"robot '{self.name}': {problems[0]}", fix)
+
+    # ---- derived ------------------------------------------------------------------------------------------
+    @property
+    def qp_joints(self) -> tuple[str, ...]:
+        """The joints the whole-body controller moves: the base group, then the arm."""
+        return self.base_joints + self.arm_joints
+
+    @property
+    def lift_and_arm(self) -> tuple[str, ...]:
+        return self.base_joints[3:] + self.arm_joints
+
+    @property
+    def dof(self) -> int:
+        return len(self.qp_joints) + len(self.finger_joints) + len(self.held_joints)
+
+    @property
+    def uid(self) -> str:
+        return f"decoup_{self.name}"
+
+    def finger_position(self, skill_fingers):
+        """The robot's finger joint position for the floating gripper's (0 closed, 0.04 open), linearly."""
+        lo, hi = self.finger_range
+        return lo + (hi - lo) * np.asarray(skill_fingers, dtype=float) / 0.04
+
+    def skill_fingers(self, robot_fingers):
+        """The floating gripper's finger position for the robot's (the inverse of finger_position)."""
+        lo, hi = self.finger_range
+        return (robot_fingers - lo) * (0.04 / (hi - lo))
+
+    @property
+    def hand_offset_matrix(self) -> np.ndarray:
+        from transforms3d.quaternions import quat2mat
+
+        T = np.eye(4)
+        T[:3, :3] = quat2mat(self.hand_offset[3:])
+        T[:3, 3] = self.hand_offset[:3]
+        return T
+
+    def pad_points(self) -> np.ndarray:
+        """[2, N_PAD_POINTS, 3] sample points along each finger's pad, in its link's frame."""
+        return np.stack([np.linspace(p[:3], p[3:], N_PAD_POINTS) for p in self.finger_pads])
+
+    def urdf_path(self) -> Path:
+        return robot_urdf(self.urdf, self.graft)
+
+    def check_urdf(self) -> None:
+        """Every joint and link the file names exists in the URDF (an XML read, no simulator)."""
+        root = ET.parse(self.urdf_path()).getroot()
+        joints = {j.get("name") for j in root.findall("joint")}
+        links = {ln.get("name") for ln in root.findall("link")}
+        fix = f"fix conf/robot/{self.name}.yaml: use names from {self.urdf}"
+        for key in ("base_joints", "arm_joints", "finger_joints"):
+            for j in getattr(self, key):
+                if j not in joints:
+                    raise UserError(f"robot '{self.name}': model.{key} names {j}, not a joint of its URDF", fix)
+        for j in dict(self.held_joints) | dict(self.rest):
+            if j not in joints:
+                raise UserError(f"robot '{self.name}': joint {j} (rest / held_joints) is not in its URDF", fix)
+        for key in ("hand_link", "camera_mount"):
+            if getattr(self, key) not in links:
+                raise UserError(f"robot '{self.name}': model.{key} {getattr(self, key)} is not a link of its URDF",
+                                fix)
+        for link in self.finger_links:
+            if link not in links:
+                raise UserError(f"robot '{self.name}': finger link {link} is not a link of its URDF", fix)
+
+
+def model_of(cfg) -> RobotModel:
+    return RobotModel.from_config(cfg.robot)
+
+
+# ---- URDF files -----------------------------------------------------------------------------------------------
+def cache_dir() -> Path:
+    root = Path(os.environ.get("DECOUP_CACHE", Path.home() / ".cache" / "decoup"))
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def cached_text_file(stem: str, suffix: str, text: str) -> Path:
+    """`text` in the cache as <stem>.<content hash><suffix>, written once and atomically."""
+    from decoup.artifacts import tmp_path
+
+    out = cache_dir() / f"{stem}.{hashlib.sha256(text.encode()).hexdigest()[:12]}{suffix}"
+    if not out.exists():
+        tmp = tmp_path(out)
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    return out
+
+
+def source_urdf(ref: str) -> Path:
+    """A URDF named relative to mani_skill's assets, or an absolute path."""
+    import importlib.util
+
+    # mani_skill's PACKAGE_ASSET_DIR, without importing mani_skill (seconds) when only a configuration is checked
+    assets = Path(list(importlib.util.find_spec("mani_skill").submodule_search_locations)[0]) / "assets"
+    path = Path(ref) if Path(ref).is_absolute() else assets / ref
+    if not path.is_file():
+        raise UserError(f"robot URDF {path} not found", "set model.urdf to a file under mani_skill's assets "
+                                                        "(e.g. robots/fetch/fetch.urdf) or an absolute path")
+    return path
+
+
+def corrected_urdf_text(text: str, base: Path) -> str:
+    """Absolute mesh paths; `.dae` visuals replaced by the shipped `.glb` of the same name where one exists."""
+    def fix(m: re.Match) -> str:
+        path = base / m.group(1).removeprefix("package://")
+        if path.suffix == ".dae" and path.with_suffix(".glb").exists():
+            path = path.with_suffix(".glb")
+        return f'filename="{path}"'
+
+    return re.sub(r'filename="([^"]+)"', fix, text)
+
+
+def grafted_urdf_text(arm_urdf: Path, graft: dict[str, str]) -> str:
+    """The arm's URDF with a hand from another URDF fixed on its flange: graft = {hand: <URDF with the hand>,
+    root: <the hand's first link there>, flange: <the arm's last link>, xyz/rpy: the hand on the flange}. The
+    hand's links are those below `root` in its file; their meshes keep absolute paths into that file's folder."""
+    arm = ET.fromstring(corrected_urdf_text(arm_urdf.read_text(), arm_urdf.parent))
+    hand_path = source_urdf(graft["hand"])
+    hand = ET.fromstring(corrected_urdf_text(hand_path.read_text(), hand_path.parent))
+    links = {ln.get("name"): ln for ln in hand.findall("link")}
+    if graft["root"] not in links:
+        raise UserError(f"graft: link {graft['root']} not in {hand_path}", "set model.graft.root to a link there")
+    if arm.find(f"link[@name='{graft['flange']}']") is None:
+        raise UserError(f"graft: flange {graft['flange']} not in {arm_urdf}", "set model.graft.flange to a link")
+    children: dict[str, list] = {}
+    for j in hand.findall("joint"):
+        children.setdefault(j.find("parent").get("link"), []).append(j)
+    keep, stack = [], [graft["root"]]
+    while stack:
+        name = stack.pop()
+        keep.append(links[name])
+        for j in children.get(name, []):
+            arm.append(j)
+            stack.append(j.find("child").get("link"))
+    for ln in keep:
+        arm.append(ln)
+    joint = ET.SubElement(arm, "joint", {"name": f"{graft['flange']}_to_{graft['root']}", "type": "fixed"})
+    ET.SubElement(joint, "origin", {"xyz": graft.get("xyz", "0 0 0"), "rpy": graft.get("rpy", "0 0 0")})
+    ET.SubElement(joint, "parent", {"link": graft["flange"]})
+    ET.SubElement(joint, "child", {"link": graft["root"]})
+    return ET.tostring(arm, encoding="unicode")
+
+
+@lru_cache(maxsize=8)
+def robot_urdf(ref: str, graft: tuple[tuple[str, str], ...] = ()) -> Path:
+    """The URDF the simulator loads: corrected (and grafted) from the shipped files, in the cache."""
+    src = source_urdf(ref)
+    text = grafted_urdf_text(src, dict(graft)) if graft else corrected_urdf_text(src.read_text(), src.parent)
+    return cached_text_file(src.stem, ".urdf", text)
+
+
+def kinematics_urdf_text(text: str) -> str:
+    """placo (pinocchio + urdfdom) wants no mesh geometry and effort/velocity on every <limit>; continuous joints
+    become revolute ones with wide limits, so that positions and velocities have the same size."""
+    root = ET.fromstring(text)
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for el in link.findall(tag):
+                link.remove(el)
+    for joint in root.findall("joint"):
+        if joint.get("type") == "continuous":
+            joint.set("type", "revolute")
+            lim = joint.find("limit")
+            if lim is None:
+                lim = ET.SubElement(joint, "limit")
+            lim.set("lower", "-1000")
+            lim.set("upper", "1000")
+        lim = joint.find("limit")
+        if lim is not None:
+            lim.set("effort", lim.get("effort", "1000"))
+            lim.set("velocity", lim.get("velocity", "10"))
+    return ET.tostring(root, encoding="unicode")
+
+
+def kinematics_urdf(model: RobotModel) -> Path:
+    path = model.urdf_path()
+    return cached_text_file(f"{path.stem.split('.')[0]}_kinematics", ".urdf", kinematics_urdf_text(path.read_text()))
+
+
+# ---- the agent --------------------------------------------------------------------------------------------------
+def body_camera_configs(camera: dict, mount) -> list:
+    """The three body cameras, on the robot's camera mount (or, for the floating gripper's vision variant, on a
+    kinematic rig standing where that base would be)."""
+    import sapien
+    from mani_skill.sensors.camera import CameraConfig
+
+    cams = []
+    for i, yaw in enumerate(CAMERA_YAWS):
+        q = (sapien.Pose(q=_quat_z(yaw)) * sapien.Pose(q=_quat_y(CAMERA_PITCH))).q
+        cams.append(CameraConfig(
+            uid=f"body_camera_{i}", pose=sapien.Pose(p=[-0.1, 0.0, CAMERA_HEIGHT], q=q), width=camera["width"],
+            height=camera["height"], fov=np.deg2rad(camera["fov_deg"]), near=0.05, far=5.0, mount=mount,
+            shader_pack=camera["shader"]))
+    return cams
+
+
+def _quat_z(a: float) -> list[float]:
+    return [float(np.cos(a / 2)), 0.0, 0.0, float(np.sin(a / 2))]
+
+
+def _quat_y(a: float) -> list[float]:
+    return [float(np.cos(a / 2)), 0.0, float(np.sin(a / 2)), 0.0]
+
+
+def agent_class(model: RobotModel, camera: dict, base_vel_limit, arm_vel_limit: float):
+    """The agent class of one robot in one world (ManiSkill builds agents from a class): DecoupRobot with this
+    world's settings as class attributes."""
+    from decoup.sim.robot_agent import DecoupRobot
+
+    fingers = {link: dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1) for link in model.finger_links}
+    return type(f"DecoupRobot_{model.name}", (DecoupRobot,), dict(
+        uid=model.uid, urdf_path=str(model.urdf_path()), model=model, camera=dict(camera),
+        base_vel_limit=tuple(base_vel_limit), arm_vel_limit=float(arm_vel_limit),
+        urdf_config=dict(_materials=dict(gripper=dict(static_friction=2.0, dynamic_friction=2.0, restitution=0.0)),
+                         link=fingers)))
