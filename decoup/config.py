@@ -78,7 +78,7 @@ class RobotModelConfig:
     conf/robot/<name>.yaml (`decoup robots list`); decoup/sim/robots.py reads them, and nothing else names a joint."""
 
     urdf: str = ""  # a URDF under mani_skill's assets (e.g. robots/fetch/fetch.urdf), or an absolute path
-    graft: dict[str, str] = field(default_factory=dict)  # a hand put on the arm's flange (decoup/sim/robots.py)
+    graft: dict[str, str] = field(default_factory=dict)  # another arm on the body, the hand on its flange (robots.py)
     base_joints: list[str] = field(default_factory=list)  # x, y, yaw, lift: the QP's base group
     arm_joints: list[str] = field(default_factory=list)  # the QP's arm group
     finger_joints: list[str] = field(default_factory=list)  # two prismatic fingers

@@ -135,6 +135,18 @@ def cmd_config_show(args):
     return 0
 
 
+def cmd_robots_list(args):
+    from decoup.sim import robot_check
+
+    return robot_check.print_list(_load(args))
+
+
+def cmd_robots_check(args):
+    from decoup.sim import robot_check
+
+    return robot_check.check(_load(args))
+
+
 def cmd_cabinets_list(args):
     from decoup.sim import catalog
 
@@ -219,6 +231,18 @@ def build_parser() -> argparse.ArgumentParser:
                  "Render each selected cabinet with SAPIEN, target drawers half open, into one PNG contact sheet "
                  "(an artifact under <outputs_dir>/cabinet-preview/).", COMMON_FLAGS + CABINET_FLAGS,
                  stage("preview_cabinets"))
+    rob = sub.add_parser("robots", help="list the robots, or check one",
+                         description="Robots are files: conf/robot/<name>.yaml (joints, hand, cameras, rest pose) "
+                                     "plus a URDF. Pick one with robot=<name> on any command.")
+    rob_sub = rob.add_subparsers(dest="subcommand", metavar="<subcommand>", parser_class=OneLineParser, required=True)
+    _add_command(rob_sub, "list", "list the robots there are files for",
+                 "List the robots of conf/robot/: URDF, the QP's joints, fingers, hand link, base kind, arm speed "
+                 "limit.", COMMON_FLAGS, cmd_robots_list)
+    _add_command(rob_sub, "check", "check a robot file: URDF in placo and SAPIEN, rest pose, cameras",
+                 "Check the robot of robot=<name>: its file's joints and links exist in its URDF, placo and SAPIEN "
+                 "load it, its rest pose puts the hand where the floating gripper starts (else an IK-found rest "
+                 "pose is suggested), and its body cameras see the cabinet. Exit 2 with one line at the first "
+                 "failure.", COMMON_FLAGS, cmd_robots_check)
     _add_command(sub, "oracle", "run the scripted opener on every cabinet of a split (task sanity check)",
                  "Drive the floating gripper with the privileged scripted opener (reach the handle, close, pull "
                  "along the joint axis) for oracle.episodes_per_cabinet seeded episodes per cabinet; report "

@@ -3,7 +3,8 @@
     minimize  q̇ᵀ C q̇   subject to  J(q) q̇ = ẋ_ee,d   and   q̇_min <= q̇ <= q̇_max      (base group, arm)
 
 C = diag(c_base I4, c_arm I), the base group being x, y, yaw and lift. With the look-ahead flag z (can the arm
-alone reach the gripper's pose k steps ahead?): z = 1 -> c_base = ω1, c_arm = ω2 (keep the base still); z = 0 -> c_base = ω2, c_arm = ω1 (move the base).
+alone reach the gripper's pose k steps ahead?): z = 1 -> c_base = ω1, c_arm = ω2 (keep the base still); z = 0 ->
+c_base = ω2, c_arm = ω1 (move the base).
 When the equality cannot hold within the bounds, the step is the closest feasible motion, in two stages: the
 least-squares tracking error within the bounds, min |J q̇ − ẋ|², fixes the nearest reachable twist ẋ* = J q̇₁;
 then the paper's QP with ẋ* as its equality picks the cheapest motion (min q̇ᵀ C q̇) among those reaching it.

@@ -8,8 +8,9 @@ checks a new robot needs (the URDF loads in SAPIEN and placo, the frames exist, 
 the cameras see the cabinet).
 
 URDFs. Mesh references become absolute paths (the shipped mobile Panda's `.dae` visuals, which are not shipped,
-become the shipped `.glb` of the same name), written once into the cache. A `graft` puts another URDF's hand on
-an arm's flange (the xArm7 with the Panda hand), generated from the shipped files the same way.
+become the shipped `.glb` of the same name), written once into the cache. A `graft` puts another arm on a robot's
+body, its own hand moved onto that arm's flange (the xArm7 with the Panda hand on the mobile Panda's base),
+generated from the shipped files the same way.
 
 Action (normalized to [-1, 1]): velocity targets of the base group and the arm, then the two finger position
 targets, the floating gripper's finger range mapped onto the robot's (`finger_range`).
@@ -223,35 +224,59 @@ def corrected_urdf_text(text: str, base: Path) -> str:
     return re.sub(r'filename="([^"]+)"', fix, text)
 
 
-def grafted_urdf_text(arm_urdf: Path, graft: dict[str, str]) -> str:
-    """The arm's URDF with a hand from another URDF fixed on its flange: graft = {hand: <URDF with the hand>,
-    root: <the hand's first link there>, flange: <the arm's last link>, xyz/rpy: the hand on the flange}. The
-    hand's links are those below `root` in its file; their meshes keep absolute paths into that file's folder."""
-    arm = ET.fromstring(corrected_urdf_text(arm_urdf.read_text(), arm_urdf.parent))
-    hand_path = source_urdf(graft["hand"])
-    hand = ET.fromstring(corrected_urdf_text(hand_path.read_text(), hand_path.parent))
-    links = {ln.get("name"): ln for ln in hand.findall("link")}
-    if graft["root"] not in links:
-        raise UserError(f"graft: link {graft['root']} not in {hand_path}", "set model.graft.root to a link there")
-    if arm.find(f"link[@name='{graft['flange']}']") is None:
-        raise UserError(f"graft: flange {graft['flange']} not in {arm_urdf}", "set model.graft.flange to a link")
+def _subtree(root: ET.Element, first: str) -> tuple[list, list]:
+    """(links, joints) of the tree below link `first` (itself included; the joint into it excluded)."""
+    links = {ln.get("name"): ln for ln in root.findall("link")}
     children: dict[str, list] = {}
-    for j in hand.findall("joint"):
+    for j in root.findall("joint"):
         children.setdefault(j.find("parent").get("link"), []).append(j)
-    keep, stack = [], [graft["root"]]
+    out_links, out_joints, stack = [], [], [first]
     while stack:
         name = stack.pop()
-        keep.append(links[name])
+        out_links.append(links[name])
         for j in children.get(name, []):
-            arm.append(j)
+            out_joints.append(j)
             stack.append(j.find("child").get("link"))
-    for ln in keep:
-        arm.append(ln)
-    joint = ET.SubElement(arm, "joint", {"name": f"{graft['flange']}_to_{graft['root']}", "type": "fixed"})
-    ET.SubElement(joint, "origin", {"xyz": graft.get("xyz", "0 0 0"), "rpy": graft.get("rpy", "0 0 0")})
-    ET.SubElement(joint, "parent", {"link": graft["flange"]})
-    ET.SubElement(joint, "child", {"link": graft["root"]})
-    return ET.tostring(arm, encoding="unicode")
+    return out_links, out_joints
+
+
+def _fixed(name: str, parent: str, child: str, xyz: str, rpy: str) -> ET.Element:
+    joint = ET.Element("joint", {"name": name, "type": "fixed"})
+    ET.SubElement(joint, "origin", {"xyz": xyz, "rpy": rpy})
+    ET.SubElement(joint, "parent", {"link": parent})
+    ET.SubElement(joint, "child", {"link": child})
+    return joint
+
+
+def grafted_urdf_text(base_urdf: Path, graft: dict[str, str]) -> str:
+    """Another arm on the base URDF's body, with the base URDF's own hand on that arm's flange. graft keys:
+    `arm` (a URDF), `arm_root` (its first link), `replace` (the base URDF's first arm link: that arm is removed),
+    `mount` (the base link the new arm stands on) with `mount_xyz`/`mount_rpy`, `hand` (the base URDF's hand link,
+    kept with its fingers), `flange` (the new arm's last link) with `hand_xyz`/`hand_rpy`."""
+    base = ET.fromstring(corrected_urdf_text(base_urdf.read_text(), base_urdf.parent))
+    arm_path = source_urdf(graft["arm"])
+    arm = ET.fromstring(corrected_urdf_text(arm_path.read_text(), arm_path.parent))
+    names = {ln.get("name") for ln in base.findall("link")}
+    for key, where, tree in (("replace", base_urdf, names), ("hand", base_urdf, names), ("mount", base_urdf, names),
+                             ("arm_root", arm_path, {ln.get("name") for ln in arm.findall("link")}),
+                             ("flange", arm_path, {ln.get("name") for ln in arm.findall("link")})):
+        if graft.get(key) not in tree:
+            raise UserError(f"graft: {key} {graft.get(key)} is not a link of {where}", f"fix model.graft.{key}")
+    hand_links, hand_joints = _subtree(base, graft["hand"])
+    old_links, old_joints = _subtree(base, graft["replace"])
+    keep = {id(el) for el in hand_links + hand_joints}
+    into = [j for j in base.findall("joint") if j.find("child").get("link") in (graft["replace"], graft["hand"])]
+    for el in old_links + old_joints + into:
+        if id(el) not in keep and el in list(base):
+            base.remove(el)
+    arm_links, arm_joints = _subtree(arm, graft["arm_root"])
+    for el in arm_links + arm_joints:
+        base.append(el)
+    base.append(_fixed(f"{graft['mount']}_to_{graft['arm_root']}", graft["mount"], graft["arm_root"],
+                       graft.get("mount_xyz", "0 0 0"), graft.get("mount_rpy", "0 0 0")))
+    base.append(_fixed(f"{graft['flange']}_to_{graft['hand']}", graft["flange"], graft["hand"],
+                       graft.get("hand_xyz", "0 0 0"), graft.get("hand_rpy", "0 0 0")))
+    return ET.tostring(base, encoding="unicode")
 
 
 @lru_cache(maxsize=8)

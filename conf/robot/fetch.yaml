@@ -1,0 +1,28 @@
+# Fetch, ManiSkill's shipped model (ManiSkill 3's own OpenCabinetDrawer robot): base x, y, yaw (virtual joints) and
+# torso lift, a 7-DoF arm, two prismatic fingers of its own, a head held still. A real Fetch drives on two wheels,
+# so its base moves along its heading (robot.base=diff_drive; holonomic stays available). Velocity limits are its
+# URDF's: torso 0.1 m/s, arm joints 1.26-2.27 rad/s (the slowest for all seven).
+name: fetch
+base: diff_drive
+base_vel_limit: [1.0, 1.0, 1.5, 0.1]
+arm_vel_limit: 1.256
+model:
+  urdf: robots/fetch/fetch.urdf
+  base_joints: [root_x_axis_joint, root_y_axis_joint, root_z_rotation_joint, torso_lift_joint]
+  arm_joints: [shoulder_pan_joint, shoulder_lift_joint, upperarm_roll_joint, elbow_flex_joint, forearm_roll_joint,
+               wrist_flex_joint, wrist_roll_joint]
+  finger_joints: [l_gripper_finger_joint, r_gripper_finger_joint]
+  finger_links: [l_gripper_finger_link, r_gripper_finger_link]
+  # the fingers' inner faces (1.57 cm from each link's origin towards the other finger), along the approach
+  finger_pads: [[-0.025, 0.0157, 0.0, 0.025, 0.0157, 0.0], [-0.025, -0.0157, 0.0, 0.025, -0.0157, 0.0]]
+  finger_range: [0.0, 0.04]  # metres from closed, as the skill's: 0.04 each is 8 cm between the fingers
+  held_joints: {head_pan_joint: 0.0, head_tilt_joint: 0.0}
+  hand_link: gripper_link
+  # The skill's hand frame (approach z, fingers along y) on gripper_link (approach x, fingers along y), 10.34 cm
+  # behind the fingers' centre as the Panda hand is behind its fingertips: a quarter turn about y.
+  hand_offset: [-0.1034, 0.0, 0.0, 0.7071068, 0.0, 0.7071068, 0.0]
+  camera_mount: base_link
+  # IK on this URDF (decoup robots check robot=fetch): the hand at the floating gripper's start
+  rest: {torso_lift_joint: 0.172, shoulder_pan_joint: 0.0562, shoulder_lift_joint: 1.0242,
+         upperarm_roll_joint: -1.5017, elbow_flex_joint: 1.7688, forearm_roll_joint: 1.0343,
+         wrist_flex_joint: -1.6758, wrist_roll_joint: -3.0076}

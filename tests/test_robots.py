@@ -1,0 +1,92 @@
+"""Robots as data: every robot file's rest pose puts the hand where the floating gripper starts, Fetch's base on
+Fetch's own kinematics never slides sideways in the QP, the xArm7 graft keeps the Panda hand and drops the Panda
+arm, a robot file naming a missing frame is one line (exit 2), and (sim) each robot follows the skill."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from decoup import config
+from decoup.control.kinematics import RobotKinematics
+from decoup.control.qp import WholeBodyController
+from decoup.sim import robot_check, robots
+from tests.conftest import REPO, assert_user_error, run_cli, run_main
+
+NAMES = robots.names()
+
+
+def test_the_robots_are_there_and_list():
+    assert {"mobile_panda", "fetch", "xarm7_mobile"} <= set(NAMES)
+    proc = run_main("robots", "list")
+    assert proc.returncode == 0, proc.stderr
+    for name in ("mobile_panda", "fetch", "xarm7_mobile", "diff_drive"):
+        assert name in proc.stdout
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_rest_pose_puts_the_hand_at_the_floating_gripper_start(name):
+    model = robots.model_of(config.load([f"robot={name}"]))
+    cm, deg = robot_check.rest_error(RobotKinematics(model), model)
+    assert cm < 0.5 and deg < 1.0, (name, cm, deg)
+
+
+def test_fetch_base_never_slides_sideways_on_its_own_kinematics():
+    cfg = config.load(["robot=fetch"])
+    assert cfg.robot.base == "diff_drive"  # a real Fetch's: the file's default
+    model = robots.model_of(cfg)
+    kin = RobotKinematics(model)
+    rest = dict(model.rest)
+    limit = np.r_[np.asarray(cfg.robot.base_vel_limit), np.full(len(model.arm_joints), cfg.robot.arm_vel_limit)]
+    ctrl = WholeBodyController(limit, "qp", base="diff_drive", position_limits=(kin.lower, kin.upper))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = np.r_[rng.normal(0, 0.5, 2), rng.uniform(-np.pi, np.pi), [rest[j] for j in model.lift_and_arm]]
+        J = kin.jacobian(q)
+        for z in (True, False):
+            res = ctrl.solve(J, 0.05 * rng.normal(size=6), z, q)
+            assert abs(ctrl.sideways(q) @ res.qdot) < 1e-6  # the lateral velocity, to solver tolerance
+
+
+def test_xarm7_graft_has_the_panda_hand_and_not_the_panda_arm():
+    model = robots.model_of(config.load(["robot=xarm7_mobile"]))
+    root = ET.parse(model.urdf_path()).getroot()
+    links = {ln.get("name") for ln in root.findall("link")}
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    assert {"link_base", "link7", "right_panda_hand", "right_panda_leftfinger", "mobile_base"} <= links
+    assert not any(name.startswith("right_panda_link") for name in links)
+    assert not any(name.startswith("right_panda_joint") for name in joints)
+    assert joints["link7_to_right_panda_hand"].find("parent").get("link") == "link7"
+    children = [j.find("child").get("link") for j in root.findall("joint")]
+    assert len(children) == len(set(children)) == len(links) - 1  # one tree: every link but the root has a parent
+
+
+def test_a_robot_file_naming_a_missing_frame_is_one_line(tmp_path, monkeypatch):
+    assert_user_error(run_main("robots", "check", "robot=fetch", "robot.model.hand_link=no_such_link"),
+                      "hand_link", "no_such_link")
+    # a robot file of its own, in a copy of the configuration folder
+    conf = tmp_path / "conf"
+    shutil.copytree(REPO / "conf", conf)
+    text = (conf / "robot" / "fetch.yaml").read_text().replace("name: fetch", "name: fetch_broken")
+    (conf / "robot" / "fetch_broken.yaml").write_text(text.replace("hand_link: gripper_link", "hand_link: hand"))
+    monkeypatch.setattr(config, "CONF_DIR", conf)
+    assert_user_error(run_main("eval", "robot=fetch_broken", "--check"), "fetch_broken", "hand_link hand")
+    assert_user_error(run_main("eval", "robot.name=fetch", "--check"), "robot=fetch")
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("name", ["fetch", "xarm7_mobile"])
+def test_each_robot_follows_the_oracle_and_its_cameras_see_the_cabinet(name, tmp_path):
+    check = run_cli("robots", "check", f"robot={name}")
+    assert check.returncode == 0 and f"robot {name}: ready" in check.stdout, check.stderr[-2000:]
+    proc = run_cli("eval", "--agent", "robot", f"robot={name}", "policy=oracle", "--split", "train",
+                   "eval.episodes=2", "eval.seeds=[0]", "eval.workers=1", f"outputs_dir={tmp_path}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    info = json.loads(next(tmp_path.glob("results/*/eval_info.json")).read_text())["aggregated"]
+    assert info["success_rate"] == 1.0 and info["ee_pos_err_cm"] < 2.0, info
+    if name == "fetch":
+        assert info["max_base_sideways"] < 0.05, info  # its wheels: no sliding in the simulator either
