@@ -18,7 +18,7 @@ BASE = config.to_dict(config.load(["preset=smoke"]))
 
 def _results(store, variant, split, success, lengths, *, controller=None, train_size=15, split_id=0, locked=(),
              traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, track="commanded", evals=None,
-             cabinets=None, **metrics):
+             cabinets=None, robot=None, **metrics):
     """A results artifact as `decoup eval` writes it: per-seed rates aggregated with the shared mean_ci95. Its
     train_size and split_id are the eval command's; the report takes a learned skill's from the skill."""
     seeds = list(range(len(success)))
@@ -27,7 +27,7 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
     cfg["seed"] = eval_seed
     cfg["cabinets"].update(split=split, train_size=train_size, split_id=split_id, **(cabinets or {}))
     cfg["eval"].update(seeds=seeds, **(evals or {}))
-    cfg["robot"].update(locked_joints=list(locked))
+    cfg["robot"].update(locked_joints=list(locked), **(robot or {}))
     cfg["controller"].update(kind=controller or "qp", track=track)
     info = dict(variant=variant, controller=controller, split=split, train_size=train_size, split_id=split_id,
                 skill=skill, locked_joints=list(locked),
@@ -77,6 +77,9 @@ def store(tmp_path):
                         cabinets=dict(catalog="ood")),
         ee_libero=_results(s, "ee-s", "test", [0.4, 0.2], [150, 150], skill=skill, episodes=10,
                            cabinets=dict(source="libero")),
+        fetch=_results(s, "robot-s", "test", [0.4, 0.6], [120, 110], controller="qp", skill=skill, episodes=10,
+                       robot=dict(name="fetch", base="diff_drive"), ee_pos_err_cm=0.5, max_qdot=1.2,
+                       qp_solve_ms_p50=0.1),
         ee_test5=_results(s, "ee-s", "test", [0.3, 0.2], [180, 170], skill=skill5, episodes=10),
         split1=_results(s, "ee-s", "test", [0.5, 0.7], [120, 130], skill=skill_split1, episodes=10),
         robot_train=_results(s, "robot-s", "train", [0.6], [90], controller="qp", skill=skill, episodes=10),
@@ -229,3 +232,13 @@ def test_training_seeds_are_pooled_with_a_ci(tmp_path):
     assert cell.agg["episodes"] == 30 and cell.id == "r0, r1, r2"
     half = 4.303 * 0.1 / np.sqrt(3)
     assert report.fmt_success(cell) == f"0.60 [{0.6 - half:.2f}, {0.6 + half:.2f}]" and report.fmt_n(cell) == "3 x 10"
+
+
+def test_one_skill_many_robots(store):
+    s, ids = store
+    _, text = _run(s)
+    robots = _section(text, "One skill, many robots")
+    # the mobile Panda's robot-s (5 of 10) and Fetch's (10 of 20) beside ee-s (14 of 20): 0.71 of it each
+    assert "| mobile_panda | holonomic | robot-s | quick | 0.50 [" in robots
+    assert "| fetch | diff_drive | robot-s | quick | 0.50 [0.30, 0.70] | 1 x 20 | 0.71 | 0.50 | 1.20 | 0.10 |" in robots
+    assert "fetch" not in _section(text, "Table I")  # Table I is the default robot's

@@ -477,6 +477,40 @@ def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
     return lines + md_table(["locked joints", *header], rows)
 
 
+def section_robots(results: list[Result], prov: Provenance) -> list[str]:
+    """The same skills executed by each robot on the test cabinets (robot-s, robot-v), beside ee-s."""
+    lines = ["## One skill, many robots", ""]
+    pool = [r for r in results if r.learned and r.standard and r.split == "test" and r.train_size == 15
+            and r.split_id == 0 and not r.locked and r.variant in ("robot-s", "robot-v") and r.controller == "qp"
+            and all(k == "robot.base" for k, _ in r.changed)]
+    if len({r.robot for r in pool}) < 2:
+        return lines + ["Fewer than two robots evaluated: run `decoup eval --agent robot --split test robot=fetch` "
+                        "(`decoup robots list` shows the robots).", ""]
+    default_base = _defaults()["robot"]["base"]
+    rows = []
+    for recipe in sorted({r.recipe for r in pool}):
+        ee = _one([r for r in results if r.main and r.standard and r.split == "test" and r.train_size == 15
+                   and r.split_id == 0], variant="ee-s", recipe=recipe)
+        if ee is not None:
+            prov.cite(f"robots, ee-s, {recipe}", ee)
+        cells = sorted({(r.variant, r.robot, r.changed) for r in pool if r.recipe == recipe},
+                       key=lambda c: (c[0], c[1] != _defaults()["robot"]["name"], c[1], c[2]))
+        for variant, robot, changed in cells:
+            r = _one(pool, variant=variant, robot=robot, changed=changed, recipe=recipe)
+            base = dict(changed).get("robot.base", default_base)
+            prov.cite(f"robots, {variant}, {robot}, {base}, {recipe}", r)
+            ratio = (f"{_num(r.agg.get('success_rate')) / _num(ee.agg['success_rate']):.2f}"
+                     if ee is not None and variant == "robot-s" and _num(ee.agg.get("success_rate")) > 0 else "—")
+            a = r.agg
+            rows.append([robot, base, variant, recipe, fmt_success(r), fmt_n(r), ratio,
+                         *(f"{a[k]:.2f}" if k in a else "—" for k in ("ee_pos_err_cm", "max_qdot", "qp_solve_ms_p50"))])
+    return lines + ["The skills of Table I, unchanged, executed by each robot through the whole-body QP on the test "
+                    "cabinets; robot-s / ee-s is the share of the floating gripper's success the robot keeps "
+                    f"(ee-s: {fmt_success(ee) if ee else '—'}). Robots are files: `decoup robots list`.", ""] + \
+        md_table(["robot", "base", "variant", "recipe", "success", "n", "robot-s / ee-s", "EE err (cm)",
+                  "max arm |q̇| (rad/s)", "QP p50 (ms)"], rows)
+
+
 def section_experiments(results: list[Result], prov: Provenance) -> list[str]:
     """Learned skills evaluated with settings off their defaults, beside the default run of the same cell."""
     lines = ["## Evaluation settings off their defaults", ""]
@@ -567,6 +601,7 @@ def build(results: list[Result], policies: dict[str, Artifact], skipped: list[st
     lines += section_train_size(results, out, prov)
     lines += section_table_ii(results, prov)
     lines += section_ablations(results, prov)
+    lines += section_robots(results, prov)
     lines += section_experiments(results, prov)
     lines += section_joint_velocities(results, out, prov, vel_limit)
     lines += ["## Provenance", "", "Artifacts behind each number:", "", *prov.lines(), ""]
