@@ -9,8 +9,8 @@ sha256 in the manifest).
 
 `collect.demos=true` records demonstrations for BC-robot / BCQ-robot (`decoup train-il`): each frame is then the
 observation *before* a step (cloud, object state, hand poses) with an `/action` message holding the 13-D action
-the robot was sent, the reward and terminated/truncated that followed, and the robot's state vector
-(ROBOT_LAYOUT); episodes carry their success in the metadata, and the manifest says `demos: true`.
+the robot was sent, the reward and terminated/truncated that followed, and the robot's state vector (its layout:
+`decoup.sim.state.robot_layout`); episodes carry their success in the metadata, and the manifest says `demos: true`.
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ from decoup.processes import claim
 from decoup.progress import progress
 from decoup.rollout import Hook, run_jobs
 from decoup.sim import catalog
-from decoup.sim.state import DYNAMIC, LAYOUT, OBJECT_FIELDS, ROBOT_LAYOUT, STATIC
+from decoup.sim.env import state_layout
+from decoup.sim.state import DYNAMIC, LAYOUT, OBJECT_FIELDS, STATIC
 
 KIND = DATASET
 SCHEMA_VERSION = 1
@@ -73,7 +74,8 @@ class ShardMaker:
 
         cfg = self.cfg
         info = dict(file=path.name, episodes=len(episodes), frames=0)
-        with ShardWriter(path, LAYOUT, STATE_FIELDS, robot_layout=ROBOT_LAYOUT if cfg.collect.demos else None) as w:
+        robot_layout = self.rollout.acting.state_layout if cfg.collect.demos else None
+        with ShardWriter(path, LAYOUT, STATE_FIELDS, robot_layout=robot_layout) as w:
             for e in episodes:
                 seed, options = episode_reset(cfg, e, len(self.specs))
                 record, _ = self.rollout.episode(seed, options, cfg.collect.max_steps, hooks=[Frames(self, w, e)])
@@ -88,7 +90,7 @@ class ShardMaker:
         robot's state vector."""
         pc = obs["pointcloud"]
         vec = obs["extra"]["state"][0]
-        state = ROBOT_LAYOUT.unpack(vec)
+        state = self.rollout.acting.state_layout.unpack(vec)
         robot, floating = self.rollout.acting, self.rollout.floating
         c = lambda x: x.numpy().copy()  # noqa: E731
         return (c(pc["xyz"][0]), c(pc["rgb"][0]), c(pc["mask"][0]), {k: c(state[k]) for k in STATE_FIELDS},
@@ -224,7 +226,7 @@ def _publish(cfg, store, paths, plan, wall, work) -> int:
         w.extra.update(state_layout=LAYOUT.version, split=cfg.cabinets.split, frames=frames, demos=cfg.collect.demos,
                        cabinets=[s.id for s in catalog.select(cfg.cabinets)])
         if cfg.collect.demos:
-            w.extra.update(robot_state_layout=ROBOT_LAYOUT.version)
+            w.extra.update(robot_state_layout=state_layout(cfg, cfg.robot.name).version)
     shutil.rmtree(work, ignore_errors=True)
     Console().print(f"dataset: {store.root / KIND / w.run_id}  ({frames} frames, {cfg.collect.episodes} episodes, "
                     f"{len(shards)} shards, skill success {successes / cfg.collect.episodes:.2f})")
