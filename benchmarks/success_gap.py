@@ -44,8 +44,10 @@ def load(store: ArtifactStore, refs: str) -> dict:
         ids.append(art.id)
     if len({(i["variant"], i["split"]) for i in infos}) > 1:
         raise SystemExit(f"{refs}: pooled artifacts must share variant and split")
-    catalog = art.manifest["config"]["cabinets"].get("catalog", "default")
-    split = infos[0]["split"] if catalog == "default" else f"{infos[0]['split']} ({catalog})"
+    from decoup.stages.report import cabinet_set
+
+    where = cabinet_set(art.manifest["config"])
+    split = infos[0]["split"] if where == "default" else f"{infos[0]['split']} ({where})"
     return dict(id="+".join(ids), variant=infos[0]["variant"], split=split, episodes=eps,
                 k=sum(bool(e["success"]) for e in eps), n=len(eps), per_seed=per_seed,
                 length=float(np.mean([e["length"] for e in eps])),

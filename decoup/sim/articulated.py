@@ -582,7 +582,10 @@ def convert(src: Path, scale: float, out_dir: Path, cid: str, family: str) -> Ar
             body.set("name", name)
             if joint.get("type") == "slide":
                 f = _find_drawer(model, body, joint)
-                (unusable.__setitem__(name, f.why) if f.why else found.append(f))
+                if f.why:
+                    unusable[name] = f.why
+                else:
+                    found.append(f)
             elif joint.get("type") in ("hinge", "ball"):
                 unusable[name] = f"a {joint.get('type')} joint: a door or a lid, not a drawer"
     horizontal = [f for f in found if abs(f.open_dir[2]) < 0.3]
