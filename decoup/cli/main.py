@@ -257,14 +257,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_command(sub, "eval", "evaluate a skill on the floating gripper (ee) or the robot (robot) on a split",
                  "Run a policy artifact (or the oracle) for eval.episodes episodes per seed in eval.seeds on the "
                  "cabinets of the split. With --agent robot the robot (robot=<name>) tracks the floating gripper "
-                 "through the whole-body QP (--controller); with --state vision the policy's object state comes from the "
-                 "PointNet ensembles (ee-v, robot-v). Per-episode records, aggregates with 95% confidence intervals "
+                 "through the whole-body QP (--controller); with --state vision the policy's object state comes "
+                 "from the PointNet ensembles (ee-v, robot-v). Per-episode records, aggregates with 95% confidence intervals "
                  "across seeds, joint-velocity traces and --record recordings go to a 'results' artifact.",
                  COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, stage("evaluate"))
     _add_command(sub, "collect", "record point-cloud / object-state frames of the robot following the skill (MCAP)",
                  "The robot (robot=<name>) follows the floating gripper (the skill plus collect.noise exploration "
-                 "noise) on cabinets of the split from randomized start poses. Each step pairs the fused 1200-point cloud "
-                 "of its body cameras (xyz, rgb, masks) with the ground-truth object state; frames go to MCAP "
+                 "noise) on cabinets of the split from randomized start poses. Each step pairs the fused 1200-point "
+                 "cloud of its body cameras (xyz, rgb, masks) with the ground-truth object state; frames go to MCAP "
                  "shards (foxglove.PointCloud, foxglove.FrameTransform, state JSON) in a 'dataset' artifact.",
                  COMMON_FLAGS + CABINET_FLAGS[:3] + COLLECT_FLAGS, stage("collect"))
     _add_command(sub, "train-vision", "train the static and dynamic PointNet ensembles on a collected dataset",
