@@ -258,8 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
                  "Run a policy artifact (or the oracle) for eval.episodes episodes per seed in eval.seeds on the "
                  "cabinets of the split. With --agent robot the robot (robot=<name>) tracks the floating gripper "
                  "through the whole-body QP (--controller); with --state vision the policy's object state comes "
-                 "from the PointNet ensembles (ee-v, robot-v). Per-episode records, aggregates with 95% confidence intervals "
-                 "across seeds, joint-velocity traces and --record recordings go to a 'results' artifact.",
+                 "from the PointNet ensembles (ee-v, robot-v). Per-episode records, aggregates with 95% confidence "
+                 "intervals across seeds, joint-velocity traces and --record recordings go to a 'results' artifact.",
                  COMMON_FLAGS + CABINET_FLAGS[:3] + EVAL_FLAGS, stage("evaluate"))
     _add_command(sub, "collect", "record point-cloud / object-state frames of the robot following the skill (MCAP)",
                  "The robot (robot=<name>) follows the floating gripper (the skill plus collect.noise exploration "
