@@ -9,7 +9,8 @@ from tests.conftest import assert_user_error, run_cli
 @pytest.mark.sim
 def test_two_job_sweep_writes_artifacts_the_report_gathers(tmp_path):
     proc = run_cli("sweep", "preset=smoke", "cabinets.train_size=5,10", "sim.max_episode_steps=20",
-                   "pipeline.splits=[test]", "pipeline.variants=[ee-s]", f"outputs_dir={tmp_path}")
+                   "pipeline.splits=[test]", "pipeline.cabinet_sets=[]", "pipeline.variants=[ee-s]",
+                   f"outputs_dir={tmp_path}")
     assert proc.returncode == 0, proc.stderr[-3000:]
     store = ArtifactStore(tmp_path)
     sizes = sorted(a.manifest["config"]["cabinets"]["train_size"] for a in store.list("policy"))
