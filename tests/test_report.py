@@ -18,7 +18,7 @@ BASE = config.to_dict(config.load(["preset=smoke"]))
 
 def _results(store, variant, split, success, lengths, *, controller=None, train_size=15, split_id=0, locked=(),
              traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, track="commanded", evals=None,
-             cabinets=None, robot=None, **metrics):
+             cabinets=None, robot=None, controller_cfg=None, **metrics):
     """A results artifact as `decoup eval` writes it: per-seed rates aggregated with the shared mean_ci95. Its
     train_size and split_id are the eval command's; the report takes a learned skill's from the skill."""
     seeds = list(range(len(success)))
@@ -27,8 +27,10 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
     cfg["seed"] = eval_seed
     cfg["cabinets"].update(split=split, train_size=train_size, split_id=split_id, **(cabinets or {}))
     cfg["eval"].update(seeds=seeds, **(evals or {}))
-    cfg["robot"].update(locked_joints=list(locked), **(robot or {}))
-    cfg["controller"].update(kind=controller or "qp", track=track)
+    if robot:  # that robot's own section (its file's limits and base), then the overrides
+        cfg["robot"] = config.to_dict(config.load(["preset=smoke", f"robot={robot['name']}"]))["robot"] | robot
+    cfg["robot"].update(locked_joints=list(locked))
+    cfg["controller"].update(kind=controller or "qp", track=track, **(controller_cfg or {}))
     info = dict(variant=variant, controller=controller, split=split, train_size=train_size, split_id=split_id,
                 skill=skill, locked_joints=list(locked),
                 aggregated=dict(episodes=episodes * len(seeds), seeds=seeds, success_rate=sr, success_ci95=sci,
@@ -242,3 +244,29 @@ def test_one_skill_many_robots(store):
     assert "| mobile_panda | holonomic | robot-s | quick | 0.50 [" in robots
     assert "| fetch | diff_drive | robot-s | quick | 0.50 [0.30, 0.70] | 1 x 20 | 0.71 | 0.50 | 1.20 | 0.10 |" in robots
     assert "fetch" not in _section(text, "Table I")  # Table I is the default robot's
+
+
+def test_every_evaluation_key_is_a_setting_or_neutral():
+    """A key that changes what an episode does but is in neither list would put an experiment into Table I."""
+    cfg = config.to_dict(config.load([]))
+
+    def keys(node, prefix):
+        for k, v in node.items():
+            key = f"{prefix}.{k}"
+            if isinstance(v, dict) and key not in report.SETTINGS and not key.startswith(report.NEUTRAL):
+                yield from keys(v, key)
+            else:
+                yield key
+
+    for section in ("eval", "controller", "robot", "cabinets", "sim"):
+        for key in keys(cfg[section], section):
+            assert key in report.SETTINGS or key.startswith(report.NEUTRAL), key
+
+
+def test_an_evaluation_with_other_controller_weights_is_an_experiment(store):
+    s, ids = store
+    _results(s, "robot-s", "test", [1.0], [40], controller="qp", skill=ids["policy"], episodes=10,
+             controller_cfg=dict(omega1=2.0))
+    _, text = _run(s)
+    assert "controller.omega1=2.0" in _section(text, "Evaluation settings off their defaults")
+    assert "| robot-s | quick | 0.60 [0.31, 0.83] | 0.50 [0.24, 0.76] |" in _section(text, "Table I")  # unchanged

@@ -123,15 +123,41 @@ def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, 
     return int(cfg["seed"]), str(cfg.get("preset_name", "")), int(cabinets["train_size"]), int(cabinets["split_id"])
 
 
-# Evaluation settings that define an experiment when off their default, and the variants that read them.
-SETTINGS = {"cabinets.scale": VARIANTS, "controller.track": TRACKED, "robot.base": TRACKED,
+# Evaluation settings that define an experiment when off their default, and the variants that read them. Every key
+# of the sections an evaluation reads is here or in NEUTRAL (tests/test_report.py checks it).
+ON_ROBOT = TRACKED + ("sac-robot", "bc-robot", "bcq-robot")
+SETTINGS = {"cabinets.scale": VARIANTS, "cabinets.ids": VARIANTS, "sim.backend": VARIANTS,
+            "sim.max_episode_steps": VARIANTS, "sim.open_extent": VARIANTS,
+            "controller.lookahead_k": TRACKED, "controller.omega1": TRACKED, "controller.omega2": TRACKED,
+            "controller.track": TRACKED, "robot.reference_drive": TRACKED, "robot.base": TRACKED,
+            "robot.arm_vel_limit": ON_ROBOT, "robot.base_vel_limit": ON_ROBOT,
+            "robot.camera.width": VISION_VARIANTS, "robot.camera.height": VISION_VARIANTS,
+            "robot.camera.fov_deg": VISION_VARIANTS, "robot.camera.shader": VISION_VARIANTS,
             "eval.open_margin": VISION_VARIANTS, "eval.handle_offset": TRUE_STATE_SKILL,
             "eval.handle_noise": TRUE_STATE_SKILL}
+# Keys a result records as its own columns (variant, skill, seeds, controller, robot, locked joints, cabinets,
+# split) or that leave its episodes as they are (process counts, recordings, the reward's scale): never an
+# experiment.
+NEUTRAL = ("eval.agent", "eval.state", "eval.policy", "eval.vision", "eval.il_policy", "eval.workers",
+           "eval.record", "eval.seeds", "eval.episodes", "controller.kind", "robot.name", "robot.model",
+           "robot.locked_joints", "cabinets.source", "cabinets.catalog", "cabinets.root", "cabinets.split",
+           "cabinets.split_id", "cabinets.train_size", "cabinets.n", "cabinets.family_seed", "sim.render_backend",
+           "sim.num_envs", "sim.reward_mode")
 
 
-@functools.lru_cache(maxsize=1)
-def _defaults() -> dict:
-    return config.to_dict(config.load([]))
+@functools.lru_cache(maxsize=8)
+def _defaults(robot: str | None = None) -> dict:
+    """The default configuration; with a robot, that robot's (its file sets its own limits and base)."""
+    return config.to_dict(config.load([f"robot={robot}"] if robot else []))
+
+
+def _get(cfg: dict, key: str, default=None):
+    node = cfg
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return default
+        node = node[part]
+    return node
 
 
 def override_text(key: str, value) -> str:
@@ -148,16 +174,18 @@ def cabinet_set(cfg: dict) -> str:
 
 
 def _changed(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
-    default = _defaults()
+    from decoup.sim import robots
+
+    robot = _get(cfg, "robot.name")
+    default = _defaults(robot if robot in robots.names() else None)
     out = []
     if cabinet_set(cfg) not in CABINET_SETS:  # e.g. a generated family or a user's MJCF files: an experiment
         c = cfg.get("cabinets", {})
         out.append(("cabinets.source" if c.get("source", "procedural") != "procedural" else "cabinets.catalog",
                     cabinet_set(cfg)))
     for key, variants in SETTINGS.items():
-        section, name = key.split(".")
-        value = cfg.get(section, {}).get(name, default[section][name])
-        if variant in variants and value != default[section][name]:
+        value = _get(cfg, key, _get(default, key))
+        if variant in variants and value != _get(default, key):
             out.append((key, tuple(value) if isinstance(value, list) else value))  # a group key: hashable
     return tuple(out)
 
@@ -452,7 +480,7 @@ def _ablation_rows(results: list[Result], prov: Provenance, where: str, keys: li
 def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## Controllers and the constrained robot", ""]
     pool = [r for r in results if r.learned and r.standard and not r.changed and r.variant == "robot-s"
-            and r.train_size == 15 and r.split_id == 0]
+            and r.robot == _defaults()["robot"]["name"] and r.train_size == 15 and r.split_id == 0]
     free = [r for r in pool if not r.locked]
     order = {c: i for i, c in enumerate(CONTROLLERS)}
     controllers = sorted({r.controller for r in free}, key=lambda c: (order.get(c, len(order)), str(c)))
@@ -486,7 +514,6 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
     if len({r.robot for r in pool}) < 2:
         return lines + ["Fewer than two robots evaluated: run `decoup eval --agent robot --split test robot=fetch` "
                         "(`decoup robots list` shows the robots).", ""]
-    default_base = _defaults()["robot"]["base"]
     rows = []
     for recipe in sorted({r.recipe for r in pool}):
         ee = _one([r for r in results if r.main and r.standard and r.split == "test" and r.train_size == 15
@@ -497,7 +524,7 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
                        key=lambda c: (c[0], c[1] != _defaults()["robot"]["name"], c[1], c[2]))
         for variant, robot, changed in cells:
             r = _one(pool, variant=variant, robot=robot, changed=changed, recipe=recipe)
-            base = dict(changed).get("robot.base", default_base)
+            base = dict(changed).get("robot.base", _defaults(robot)["robot"]["base"])
             prov.cite(f"robots, {variant}, {robot}, {base}, {recipe}", r)
             ratio = (f"{_num(r.agg.get('success_rate')) / _num(ee.agg['success_rate']):.2f}"
                      if ee is not None and variant == "robot-s" and _num(ee.agg.get("success_rate")) > 0 else "—")
