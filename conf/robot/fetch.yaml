@@ -18,9 +18,11 @@ model:
   finger_range: [0.0, 0.04]  # metres from closed, as the skill's: 0.04 each is 8 cm between the fingers
   held_joints: {head_pan_joint: 0.0, head_tilt_joint: 0.0}
   hand_link: gripper_link
-  # The skill's hand frame (approach z, fingers along y) on gripper_link (approach x, fingers along y), 10.34 cm
-  # behind the fingers' centre as the Panda hand is behind its fingertips: a quarter turn about y.
-  hand_offset: [-0.1034, 0.0, 0.0, 0.7071068, 0.0, 0.7071068, 0.0]
+  # The skill's hand frame (approach z, fingers along y) on gripper_link (approach x, fingers along y): a quarter
+  # turn about y, placed so that Fetch's fingertips (3.1 cm ahead of its pads' centre) are where the Panda's are
+  # (0.9 cm ahead of its TCP). With the pads' centre on the Panda's TCP instead (x = -0.1034) the longer fingers
+  # hit the drawer front before they reach a ledge: 8 / 24 on val (ledges 0 / 15) against 23 / 24 (14 / 15).
+  hand_offset: [-0.0824, 0.0, 0.0, 0.7071068, 0.0, 0.7071068, 0.0]
   camera_mount: base_link
   # IK on this URDF (decoup robots check robot=fetch): the hand at the floating gripper's start
   rest: {torso_lift_joint: 0.172, shoulder_pan_joint: 0.0562, shoulder_lift_joint: 1.0242,
