@@ -21,10 +21,10 @@ model:
   # The skill's hand frame (approach z, fingers along y) on gripper_link (approach x, fingers along y): a quarter
   # turn about y, placed so that Fetch's fingertips (3.1 cm ahead of its pads' centre) are where the Panda's are
   # (0.9 cm ahead of its TCP). With the pads' centre on the Panda's TCP instead (x = -0.1034) the longer fingers
-  # hit the drawer front before they reach a ledge: 8 / 24 on val (ledges 0 / 15) against 23 / 24 (14 / 15).
+  # hit the drawer front before they reach a ledge (on val: BENCHMARKS.md, "One skill, many robots").
   hand_offset: [-0.0824, 0.0, 0.0, 0.7071068, 0.0, 0.7071068, 0.0]
   camera_mount: base_link
   # IK on this URDF (decoup robots check robot=fetch): the hand at the floating gripper's start
-  rest: {torso_lift_joint: 0.172, shoulder_pan_joint: 0.0562, shoulder_lift_joint: 1.0242,
-         upperarm_roll_joint: -1.5017, elbow_flex_joint: 1.7688, forearm_roll_joint: 1.0343,
-         wrist_flex_joint: -1.6758, wrist_roll_joint: -3.0076}
+  rest: {torso_lift_joint: 0.2804, shoulder_pan_joint: -1.1256, shoulder_lift_joint: 0.2015,
+         upperarm_roll_joint: 0.2903, elbow_flex_joint: 1.6479, forearm_roll_joint: 2.025, wrist_flex_joint: 1.4276,
+         wrist_roll_joint: -1.9468}
