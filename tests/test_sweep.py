@@ -8,7 +8,7 @@ from tests.conftest import assert_user_error, run_cli
 
 @pytest.mark.sim
 def test_two_job_sweep_writes_artifacts_the_report_gathers(tmp_path):
-    proc = run_cli("sweep", "preset=smoke", "cabinets.train_size=5,10", "sim.max_episode_steps=20",
+    proc = run_cli("sweep", "preset=smoke", "cabinets.train_size=5,10", "eval.episodes=1", "eval.seeds=[0]",
                    "pipeline.splits=[test]", "pipeline.cabinet_sets=[]", "pipeline.variants=[ee-s]",
                    f"outputs_dir={tmp_path}")
     assert proc.returncode == 0, proc.stderr[-3000:]
