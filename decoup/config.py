@@ -56,6 +56,10 @@ class CabinetsConfig:
                                     "dataset/<id>/mobility.urdf")
     scale: float | None = option(None, "scale of third-party cabinets (default: libero 2.5, mjcf 1.0, partnet its "
                                        "own)")
+    randomize_scale: list[float] = option(None, "procedural cabinets' bodies stretched per episode along "
+                                          "depth, width and height by factors drawn from [lo, hi] (handles keep "
+                                          "their size); [1, 1]: off",
+                                          factory=lambda: [1.0, 1.0])
     split: str = option("train", "cabinet split: train | val (tuning) | test (reporting only) | all")
     split_id: int = option(0, "0: the fixed split; 1-3: the paper's random splits (Table II)")
     train_size: int = option(15, "training cabinets used: 5 | 10 | 15")
@@ -481,6 +485,13 @@ def validate(cfg: DictConfig) -> None:
         raise UserError("cabinets.source=mjcf needs cabinets.root", "pass cabinets.root=<an MJCF .xml or a folder>")
     if cfg.cabinets.scale is not None and not 0.05 <= cfg.cabinets.scale <= 20:
         raise UserError(f"bad value for 'cabinets.scale': {cfg.cabinets.scale}", "use a factor in [0.05, 20]")
+    stretch = list(cfg.cabinets.randomize_scale)
+    if len(stretch) != 2 or not 0.5 <= stretch[0] <= stretch[1] <= 2.0:
+        raise UserError(f"bad value for 'cabinets.randomize_scale': {stretch}",
+                        "give [lo, hi] with 0.5 <= lo <= hi <= 2, e.g. cabinets.randomize_scale=[0.8,1.25]")
+    if stretch != [1.0, 1.0] and cfg.cabinets.source != "procedural":
+        raise UserError(f"cabinets.randomize_scale stretches procedural cabinets, not {cfg.cabinets.source}'s",
+                        "drop cabinets.randomize_scale, or use cabinets.source=procedural")
     if cfg.rl.warmup_steps < 0 or cfg.rl.utd < 0:
         raise UserError("bad value for 'rl.warmup_steps' or 'rl.utd': must be >= 0",
                         "e.g. rl.warmup_steps=1000 rl.utd=0.5")

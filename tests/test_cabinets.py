@@ -118,3 +118,35 @@ def test_the_ood_family_is_committed_valid_for_reporting_only_and_outside_the_tr
             assert d.travel / d.depth >= OOD.travel[0][0] - 1e-3 and OOD.travel[0][0] >= TRAINING.travel[0][1]
     assert not set(cat.specs) & set(catalog.load_catalog("default").specs)
     assert_user_error(run_main("train-rl", "--check", "cabinets.catalog=ood"), "no train cabinets", "--split test")
+
+
+def test_a_stretched_cabinet_keeps_its_layout_and_handles_and_stays_valid():
+    spec = catalog.load_catalog("default").specs["proc-0001"]
+    same = spec.scaled(1.0, 1.0, 1.0)
+    for a, b in zip(spec.drawers, same.drawers, strict=True):  # the generator's layout, up to its rounding
+        assert a.y == pytest.approx(b.y, abs=1e-3) and a.z == pytest.approx(b.z, abs=1e-3)
+        assert a.width == pytest.approx(b.width, abs=1e-3) and a.travel == pytest.approx(b.travel, abs=1e-4)
+    big = spec.scaled(1.2, 0.9, 1.1)
+    assert (big.depth, big.width, big.height) == pytest.approx((1.2 * spec.depth, 0.9 * spec.width, 1.1 * spec.height))
+    assert big.wall == spec.wall and big.id == spec.id
+    inner = (big.depth - spec.wall - 0.01) / (spec.depth - spec.wall - 0.01)
+    for a, b in zip(spec.drawers, big.drawers, strict=True):
+        assert b.handle.grasp_half == a.handle.grasp_half and b.handle.family == a.handle.family
+        assert b.travel == pytest.approx(a.travel * inner) and b.depth == pytest.approx(a.depth * inner)
+    for s in catalog.load_catalog("default").specs.values():
+        for f in ([1.25, 1.25, 1.25], [0.8, 0.8, 0.8], [1.25, 0.8, 1.1]):
+            assert not cab.problems(s.stretched(f)), s.id
+    tall = max(catalog.load_catalog("default").specs.values(), key=lambda s: s.height)
+    assert cab.problems(tall.scaled(1.0, 1.0, 1.5))  # its top handle out of reach: stretched less, or not at all
+    assert tall.stretched([1.0, 1.0, 1.5]).height < 1.5 * tall.height
+
+
+@pytest.mark.parametrize("value, cause", [("[1.2,0.9]", "randomize_scale"), ("[0.8]", "randomize_scale"),
+                                          ("[0.2,1.0]", "randomize_scale")])
+def test_bad_stretch_ranges_are_user_errors(value, cause):
+    assert_user_error(run_main("train-rl", "--check", f"cabinets.randomize_scale={value}"), cause, "lo <= hi")
+
+
+def test_stretching_is_for_procedural_cabinets_only():
+    assert_user_error(run_main("train-rl", "--check", "cabinets.source=libero", "cabinets.randomize_scale=[0.8,1.2]"),
+                      "procedural cabinets", "cabinets.source=procedural")

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from decoup.rl.features import SCALE, RelativeFeatures
-from decoup.sim.state import DYNAMIC, LAYOUT, STATIC
+from decoup.sim.state import DYNAMIC, LAYOUT, STATIC, layout_of, robot_layout
 from decoup.vision.estimator import StateEstimator
 from decoup.vision.pointnet import Ensemble
 
@@ -24,6 +24,19 @@ def test_relative_features_are_handle_minus_fingers_in_decimetres():
     rel = out[0, LAYOUT.dim:].reshape(5, 3) / SCALE
     expect = torch.tensor([[0, 0, -0.04], [0, 0, 0.04], [0, 0, 0], [0, 0, 0.08], [-0.5, 0, 0]])
     assert torch.allclose(rel, expect, atol=1e-5)
+
+
+@pytest.mark.parametrize("dof", [9, 13, 15])
+def test_relative_features_find_the_fingers_of_any_robot_layout(dof):
+    layout = robot_layout(dof)
+    assert layout_of(layout.dim) == layout and layout_of(LAYOUT.dim) == LAYOUT
+    parts = {name: torch.zeros(1, n) for name, n in layout.fields}
+    parts["handle_pose"][0, :3] = torch.tensor([1.0, 2.0, 3.0])
+    parts["finger_pos"][0] = torch.tensor([1.0, 2.0, 2.9, 1.0, 2.0, 3.1])
+    rel = RelativeFeatures(layout.dim)(layout.pack(parts))[0, layout.dim:].reshape(5, 3) / SCALE
+    assert torch.allclose(rel[2], torch.zeros(3), atol=1e-6) and torch.allclose(rel[3], torch.tensor([0, 0, -0.2]))
+    with pytest.raises(ValueError):
+        layout_of(LAYOUT.dim + 1)
 
 
 class Counting(Ensemble):

@@ -169,3 +169,24 @@ def test_corrected_urdf_references_only_shipped_meshes():
     assert files and not any(f.endswith(".dae") for f in files)
     assert all(Path(f).is_file() for f in files)
     assert ".dae" in robots.source_urdf(model.urdf).read_text()  # the reason the correction exists
+
+
+def test_stretched_cabinets_are_drawn_per_episode_and_off_by_default(gripper_env):
+    from decoup.sim import catalog
+
+    specs = {s.id: s for s in catalog.select(config.load(["preset=smoke"]).cabinets)}
+    gripper_env.reset(seed=3)
+    ep = gripper_env.unwrapped.episode_specs[0]
+    assert ep == specs[ep.id]  # off: the catalog's own cabinet
+    env = make_env(config.load(["preset=smoke", "cabinets.randomize_scale=[1.15,1.3]"]))
+    try:
+        ratios = []
+        for seed in range(3):
+            env.reset(seed=seed)
+            ep = env.unwrapped.episode_specs[0]
+            base = specs[ep.id]
+            ratios.append((ep.depth / base.depth, ep.width / base.width, ep.height / base.height))
+            assert abs(env.unwrapped.travel[0].item() - ep.drawers[env.unwrapped.target_index[0]].travel) < 1e-6
+        assert all(1.0 < r <= 1.3 + 1e-9 for rs in ratios for r in rs[:2]) and len(set(ratios)) == 3
+    finally:
+        env.close()

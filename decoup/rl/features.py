@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
+from decoup.sim.state import layout_of
 
 SCALE = 10.0  # m -> dm
 EXTRA = 15  # five 3-vectors
@@ -21,8 +21,7 @@ EXTRA = 15  # five 3-vectors
 class RelativeFeatures(nn.Module):
     def __init__(self, obs_dim: int):
         super().__init__()
-        layout = {LAYOUT.dim: LAYOUT, ROBOT_LAYOUT.dim: ROBOT_LAYOUT}[obs_dim]
-        s = layout.slices
+        s = layout_of(obs_dim).slices
         self.handle, self.handle_open, self.fingers = s["handle_pose"].start, s["handle_open_pose"].start, \
             s["finger_pos"].start
         self.out_dim = obs_dim + EXTRA

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import re
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -152,6 +152,35 @@ class CabinetSpec:
 
     def build(self, scene, name: str, scene_idxs=None):
         return build_cabinet(scene, self, name, scene_idxs)
+
+    def scaled(self, depth: float, width: float, height: float) -> CabinetSpec:
+        """The same cabinet with its body stretched along x (depth), y (width) and z (height): slots, drawer
+        fronts, trays and travels follow the body as the generator lays them out; walls and handles keep their
+        sizes (a larger cabinet has the same hands reaching for the same handles), handle offsets on their
+        fronts scale with the fronts."""
+        W, D, H, t = self.width * width, self.depth * depth, self.height * height, self.wall
+        slot_w = (W - 2 * t - (self.cols - 1) * t) / self.cols
+        slot_h = (H - 2 * t - (self.rows - 1) * t) / self.rows
+        inner = (D - t - 0.01) / (self.depth - t - 0.01)
+        drawers = []
+        for d in self.drawers:
+            panel_w, panel_h = slot_w - 2 * GAP, slot_h - 2 * GAP
+            h = replace(d.handle, y=d.handle.y * panel_w / d.width, z=d.handle.z * panel_h / d.height)
+            drawers.append(replace(d, y=-W / 2 + t + slot_w / 2 + d.col * (slot_w + t),
+                                   z=t + slot_h / 2 + d.row * (slot_h + t), width=panel_w, height=panel_h,
+                                   depth=d.depth * inner, travel=d.travel * inner, handle=h))
+        return replace(self, width=W, depth=D, height=H, drawers=drawers)
+
+    def stretched(self, factors) -> CabinetSpec:
+        """`scaled(*factors)`, or where that cabinet is not valid (a handle out of reach, a bar longer than its
+        narrowed front), the factors halved towards 1 until it is (at worst the cabinet itself)."""
+        f = np.asarray(factors, dtype=float)
+        for _ in range(4):
+            spec = self.scaled(*f)
+            if not problems(spec):
+                return spec
+            f = 1.0 + (f - 1.0) / 2
+        return self
 
 
 # ---- the generator ---------------------------------------------------------------------------------------

@@ -5,6 +5,8 @@ staged reward), with the floating gripper or the mobile Panda.
 on the GPU backend):
 - the cabinet, drawn from the configured split; the target drawer, drawn among its drawers;
 - drawer joint friction U(0.05, 0.15) and damping U(5, 20), as ManiSkill1;
+- with `scale_range` (`cabinets.randomize_scale`) off [1, 1], the cabinet's body stretched along depth, width and
+  height by factors drawn from it independently (`CabinetSpec.stretched`; procedural cabinets only);
 - the robot base 1.6-1.8 m from the cabinet centre at bearing 0.9pi-1.1pi, facing it within +-0.05pi
   (ManiSkill1's placement); the floating gripper starts where the robot's hand rests for that base pose,
   plus small noise. All drawers start closed.
@@ -78,7 +80,7 @@ class DecoupDrawerEnv(BaseEnv):
     def __init__(self, *args, cabinets: list[CabinetSpec] | None = None, robot_uids="decoup_floating_gripper",
                  open_extent: float = 0.9, reconfiguration_freq=None, num_envs: int = 1,
                  camera: dict, robot_limits: dict, floating_drive: tuple[float, float],
-                 robot_model: RobotModel | None = None, **kwargs):
+                 robot_model: RobotModel | None = None, scale_range: tuple[float, float] = (1.0, 1.0), **kwargs):
         if not cabinets:
             from decoup.sim.catalog import load_catalog
 
@@ -90,6 +92,7 @@ class DecoupDrawerEnv(BaseEnv):
         self.robot_limits = dict(robot_limits)
         self.floating_drive = tuple(float(v) for v in floating_drive)
         self.robot_model = robot_model
+        self.scale_range = tuple(float(v) for v in scale_range)
         self.state_layout = LAYOUT if robot_uids == self.FLOATING else robot_layout(robot_model.dof)
         if reconfiguration_freq is None:
             reconfiguration_freq = 1 if num_envs == 1 else 0  # CPU: a new cabinet every episode
@@ -155,6 +158,8 @@ class DecoupDrawerEnv(BaseEnv):
             target_draw = np.broadcast_to(np.asarray(options["target_drawer"]), (self.num_envs,))
         friction = rng.uniform(*FRICTION_RANGE, size=(6,))
         damping = rng.uniform(*DAMPING_RANGE, size=(6,))
+        # Drawn last and only when on, so that worlds without it draw what they always drew.
+        stretch = rng.uniform(*self.scale_range, size=(3,)) if self.scale_range != (1.0, 1.0) else None
         self._cabinets: list[Articulation] = []
         self.episode_specs = []
         self.target_index: list[int] = []
@@ -162,6 +167,8 @@ class DecoupDrawerEnv(BaseEnv):
         target_links, self.handle_links = [], []
         for i in range(self.num_envs):
             spec = self.cabinet_specs[int(which[i])]
+            if stretch is not None:
+                spec = spec.stretched(stretch[i])
             art = spec.build(self.scene, name=f"cabinet-{i}", scene_idxs=[i])
             self.remove_from_state_dict_registry(art)
             for link in art.links:  # no self-collision, no collision with the ground (ManiSkill's convention)

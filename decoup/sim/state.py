@@ -87,3 +87,14 @@ def robot_layout(dof: int) -> StateLayout:
 
 
 ROBOT_LAYOUT = robot_layout(13)  # the mobile Panda's: the robot of the IL baselines' demonstrations
+
+
+def layout_of(dim: int) -> StateLayout:
+    """The layout of a state vector of `dim` entries: the floating gripper's, or a robot's with that many joints
+    (robot layouts have 2 x dof entries where the floating gripper has its 12 virtual-joint entries)."""
+    if dim == LAYOUT.dim:
+        return LAYOUT
+    dof, odd = divmod(dim - (LAYOUT.dim - 12), 2)
+    if odd or dof < 1:
+        raise ValueError(f"no state layout has {dim} entries")
+    return robot_layout(dof)

@@ -112,22 +112,32 @@ class Result:
         return self.pooled or (self,)
 
 
-def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, int]:
-    """(training seed, recipe, train_size, split_id) of a skill artifact; an il-policy's cabinets are its dataset's."""
+# Training settings that make another skill when off their default (a recipe's own values are the recipe's): its
+# results are an experiment, shown beside the default skill's, never pooled with them.
+TRAINING_SETTINGS = ("rl.floating_drive", "cabinets.randomize_scale")
+
+
+def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, int, tuple]:
+    """(training seed, recipe, train_size, split_id, training settings off their default) of a skill artifact; an
+    il-policy's cabinets are its dataset's."""
     art = store.resolve(kind, ref, verify=False)
     cfg = art.manifest["config"]
     cabinets = cfg["cabinets"]
     if kind == IL_POLICY:
         cabinets = store.resolve(DATASET, art.manifest["parents"]["dataset"],
                                  verify=False).manifest["config"]["cabinets"]
-    return int(cfg["seed"]), str(cfg.get("preset_name", "")), int(cabinets["train_size"]), int(cabinets["split_id"])
+    recipe = str(cfg.get("preset_name", ""))
+    default = _defaults(preset=recipe or None)
+    off = tuple((f"skill {key}", tuple(v) if isinstance(v, list) else v) for key in TRAINING_SETTINGS
+                if (v := _get(cfg, key, _get(default, key))) != _get(default, key))
+    return int(cfg["seed"]), recipe, int(cabinets["train_size"]), int(cabinets["split_id"]), off
 
 
 # Evaluation settings that define an experiment when off their default, and the variants that read them. Every key
 # of the sections an evaluation reads is here or in NEUTRAL (tests/test_report.py checks it).
 ON_ROBOT = TRACKED + ("sac-robot", "bc-robot", "bcq-robot")
-SETTINGS = {"cabinets.scale": VARIANTS, "cabinets.ids": VARIANTS, "sim.backend": VARIANTS,
-            "sim.max_episode_steps": VARIANTS, "sim.open_extent": VARIANTS,
+SETTINGS = {"cabinets.scale": VARIANTS, "cabinets.ids": VARIANTS, "cabinets.randomize_scale": VARIANTS,
+            "sim.backend": VARIANTS, "sim.max_episode_steps": VARIANTS, "sim.open_extent": VARIANTS,
             "controller.lookahead_k": TRACKED, "controller.omega1": TRACKED, "controller.omega2": TRACKED,
             "controller.track": TRACKED, "robot.reference_drive": TRACKED, "robot.base": TRACKED,
             "robot.arm_vel_limit": ON_ROBOT, "robot.base_vel_limit": ON_ROBOT,
@@ -146,9 +156,10 @@ NEUTRAL = ("eval.agent", "eval.state", "eval.policy", "eval.vision", "eval.il_po
 
 
 @functools.lru_cache(maxsize=8)
-def _defaults(robot: str | None = None) -> dict:
-    """The default configuration; with a robot, that robot's (its file sets its own limits and base)."""
-    return config.to_dict(config.load([f"robot={robot}"] if robot else []))
+def _defaults(robot: str | None = None, preset: str | None = None) -> dict:
+    """The default configuration; with a robot, that robot's (its file sets its own limits and base); with a preset,
+    that recipe's."""
+    return config.to_dict(config.load([f"robot={robot}"] * bool(robot) + [f"preset={preset}"] * bool(preset)))
 
 
 def _get(cfg: dict, key: str, default=None):
@@ -201,8 +212,8 @@ def _result(art: Artifact, store: ArtifactStore) -> Result:
     if not r.learned:
         return r
     kind = IL_POLICY if r.variant in IL_VARIANTS else POLICY
-    seed, recipe, train_size, split_id = _trained(store, kind, r.skill)
-    return replace(r, seed=seed, recipe=recipe, train_size=train_size, split_id=split_id)
+    seed, recipe, train_size, split_id, trained = _trained(store, kind, r.skill)
+    return replace(r, seed=seed, recipe=recipe, train_size=train_size, split_id=split_id, changed=r.changed + trained)
 
 
 def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
