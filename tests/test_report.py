@@ -51,10 +51,11 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
     return w.run_id
 
 
-def _policy(store, agent, success=(0.5,), run_id=None, seed=0, train_size=15, split_id=0, preset="quick"):
+def _policy(store, agent, success=(0.5,), run_id=None, seed=0, train_size=15, split_id=0, preset="quick",
+            cabinets=None):
     cfg = json.loads(json.dumps(BASE))
     cfg.update(seed=seed, preset_name=preset)
-    cfg["cabinets"].update(split="train", train_size=train_size, split_id=split_id)
+    cfg["cabinets"].update(split="train", train_size=train_size, split_id=split_id, **(cabinets or {}))
     with store.write("policy", schema_version=1, config=cfg, run_id=run_id) as w:
         rows = ["env_steps,eval_success,eval_return"] + [f"{1000 * (i + 1)},{s},{-50 + 10 * s}"
                                                          for i, s in enumerate(success)]
@@ -183,7 +184,7 @@ def test_an_evaluation_setting_off_its_default_is_an_experiment_not_a_table_cell
              evals={"handle_offset": [0.02, 0.0, 0.0]})
     _, text = _run(s)
     assert "| robot-s | quick | — | 0.50 [" in _section(text, "Table I")  # the newer reached run stays out
-    experiments = _section(text, "Evaluation settings off their defaults")
+    experiments = _section(text, "Settings off their defaults")
     assert "| robot-s | val | defaults | 0.90 [" in experiments \
         and "| robot-s | val | controller.track=reached | 0.20 [" in experiments \
         and "| robot-s | test | controller.track=reached | 0.10 [" in experiments \
@@ -246,6 +247,19 @@ def test_one_skill_many_robots(store):
     assert "fetch" not in _section(text, "Table I")  # Table I is the default robot's
 
 
+def test_a_skill_trained_off_a_default_training_setting_is_an_experiment(store):
+    s, ids = store
+    wide = _policy(s, "floating_gripper", cabinets=dict(randomize_scale=[0.8, 1.25]))
+    _results(s, "ee-s", "test", [0.2, 0.2], [150, 150], skill=wide, episodes=10)
+    _results(s, "ee-s", "test", [0.9, 0.9], [150, 150], skill=wide, episodes=10, cabinets=dict(catalog="ood"))
+    _, text = _run(s)
+    assert "| ee-s | quick | 0.85 [0.64, 0.95] | 0.70 [" in _section(text, "Table I")  # the default skill alone
+    rows = _section(text, "Settings off their defaults").splitlines()
+    assert any("| ee-s | test | skill cabinets.randomize_scale=[0.8,1.25] | 0.20 [" in r for r in rows)
+    assert any("| ee-s | test (ood) | skill cabinets.randomize_scale=[0.8,1.25] | 0.90 [" in r for r in rows)
+    assert any("| ee-s | test (ood) | defaults | 0.50 [" in r for r in rows)
+
+
 def test_every_evaluation_key_is_a_setting_or_neutral():
     """A key that changes what an episode does but is in neither list would put an experiment into Table I."""
     cfg = config.to_dict(config.load([]))
@@ -268,5 +282,5 @@ def test_an_evaluation_with_other_controller_weights_is_an_experiment(store):
     _results(s, "robot-s", "test", [1.0], [40], controller="qp", skill=ids["policy"], episodes=10,
              controller_cfg=dict(omega1=2.0))
     _, text = _run(s)
-    assert "controller.omega1=2.0" in _section(text, "Evaluation settings off their defaults")
+    assert "controller.omega1=2.0" in _section(text, "Settings off their defaults")
     assert "| robot-s | quick | 0.60 [0.31, 0.83] | 0.50 [0.24, 0.76] |" in _section(text, "Table I")  # unchanged

@@ -126,9 +126,6 @@ def _mjcf_select(cab_cfg):
 
     from decoup.sim import articulated
 
-    if not cab_cfg.ids and cab_cfg.split in ("train", "val"):
-        raise UserError(f"MJCF cabinets have no {cab_cfg.split} split: third-party cabinets are test cabinets",
-                        "use --split test (they are for reporting only)")
     scale = cab_cfg.scale if cab_cfg.scale is not None else 1.0
     return articulated.select_files(Path(cab_cfg.root).expanduser(), scale, list(cab_cfg.ids))
 
@@ -139,6 +136,9 @@ def select(cab_cfg) -> list[CabinetSpec]:
         from decoup.sim import partnet
 
         return partnet.select(cab_cfg)
+    if cab_cfg.source in THIRD_PARTY and not cab_cfg.ids and cab_cfg.split in ("train", "val"):
+        raise UserError(f"cabinets.source={cab_cfg.source} has no {cab_cfg.split} split: third-party cabinets are "
+                        "test cabinets", "use --split test (they are for reporting only)")
     if cab_cfg.source == "libero":
         from decoup.sim import libero
 

@@ -46,9 +46,6 @@ def select(cab_cfg) -> list[articulated.ArticulatedCabinet]:
     unknown = [i for i in wanted if i not in ids()]
     if unknown:
         raise UserError(f"unknown LIBERO cabinet id '{unknown[0]}'", f"use one of {', '.join(ids())}")
-    if not cab_cfg.ids and cab_cfg.split in ("train", "val"):
-        raise UserError(f"LIBERO's cabinets have no {cab_cfg.split} split: all four are test cabinets",
-                        "use --split test (they are for reporting only)")
     folder = asset_dir()
     scale = cab_cfg.scale if cab_cfg.scale is not None else SCALE
     out = []

@@ -157,9 +157,7 @@ class RobotModel:
 
     def check_urdf(self) -> None:
         """Every joint and link the file names exists in the URDF (an XML read, no simulator)."""
-        root = ET.parse(self.urdf_path()).getroot()
-        joints = {j.get("name") for j in root.findall("joint")}
-        links = {ln.get("name") for ln in root.findall("link")}
+        joints, links = _joint_and_link_names(self.urdf_path())
         fix = f"fix conf/robot/{self.name}.yaml: use names from {self.urdf}"
         for key in ("base_joints", "arm_joints", "finger_joints"):
             for j in getattr(self, key):
@@ -175,6 +173,14 @@ class RobotModel:
         for link in self.finger_links:
             if link not in links:
                 raise UserError(f"robot '{self.name}': finger link {link} is not a link of its URDF", fix)
+
+
+@lru_cache(maxsize=8)
+def _joint_and_link_names(urdf: Path) -> tuple[frozenset[str], frozenset[str]]:
+    """A URDF's joint and link names (every world a stage builds checks its robot file against them)."""
+    root = ET.parse(urdf).getroot()
+    names = lambda tag: frozenset(el.get("name") for el in root.findall(tag))  # noqa: E731
+    return names("joint"), names("link")
 
 
 def model_of(cfg) -> RobotModel:

@@ -70,8 +70,8 @@ class Result:
     seed: int | None = None  # the skill's training seed (None for the oracle)
     recipe: str = ""  # the preset the skill was trained with (quick: ours, paper: the paper's)
     pooled: tuple[Result, ...] = ()  # a cell pooled over training seeds: its members
-    # Evaluation settings off their defaults (e.g. controller.track=reached, eval.open_margin=0): an experiment, kept
-    # out of the main tables and never grouped with the default runs.
+    # Settings off their defaults (e.g. controller.track=reached, a skill trained on stretched cabinets): an
+    # experiment, kept out of the main tables and never grouped with the default runs.
     changed: tuple[tuple[str, object], ...] = ()
     cabinets: str = DEFAULT_SET  # the cabinets evaluated on: a key of CABINET_SETS, or another source's name
     robot: str = "mobile_panda"  # the robot of robot variants (robot.name); Table I's is the configuration default
@@ -320,7 +320,8 @@ def _one(results: list[Result], **want) -> Result | None:
     length, length_ci = mean_ci95([_num(r.agg.get("mean_length")) for r in found])
     agg = dict(success_rate=succ, success_ci95=succ_ci, mean_length=length, mean_length_ci95=length_ci,
                episodes=sum(int(r.agg.get("episodes", 0)) for r in found), training_seeds=[r.seed for r in found])
-    for key, _, _ in CONTROLLER_METRICS:  # the pooled skills' controller figures: the worst maximum, else the mean
+    # The pooled skills' controller figures: the worst maximum, else the mean.
+    for key in [k for k, _, _ in CONTROLLER_METRICS] + ["qp_solve_ms_p50"]:
         values = [_num(r.agg[key]) for r in found if key in r.agg]
         if values:
             agg[key] = max(values) if key.startswith("max_") else float(np.mean(values))
@@ -551,7 +552,7 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
 
 def section_experiments(results: list[Result], prov: Provenance) -> list[str]:
     """Learned skills evaluated with settings off their defaults, beside the default run of the same cell."""
-    lines = ["## Evaluation settings off their defaults", ""]
+    lines = ["## Settings off their defaults", ""]
     changed = [r for r in results if r.learned and r.changed]
     if not changed:
         return lines + ["None: every result used the default evaluation settings.", ""]
@@ -566,8 +567,10 @@ def section_experiments(results: list[Result], prov: Provenance) -> list[str]:
             if r is None:
                 continue
             prov.cite(f"settings, {v}, {split}, {setting}", r)
-            rows.append([v, split, setting, fmt_success(r), fmt_n(r), fmt(r.agg.get("mean_length"), None, 1)])
-    return lines + ["Each experiment beside the default run of the same skill and cabinets.", ""] + \
+            where = split if cabs == DEFAULT_SET else f"{split} ({cabs})"
+            rows.append([v, where, setting, fmt_success(r), fmt_n(r), fmt(r.agg.get("mean_length"), None, 1)])
+    return lines + ["Each experiment (an evaluation setting off its default, or a skill trained with one: `skill ...`) "
+                    "beside the default skills' run of the same variant and cabinets.", ""] + \
         md_table(["variant", "split", "settings", "success", "n", "length"], rows)
 
 
