@@ -50,12 +50,12 @@ def describe(key: str) -> str:
 @dataclass
 class CabinetsConfig:
     source: str = option("procedural", "procedural (the embedded default) | libero (LIBERO's cabinets, the [libero] "
-                                       "extra) | mjcf (MJCF files under cabinets.root) | partnet")
+                                       "extra) | mjcf, urdf (MJCF or URDF files under cabinets.root) | partnet")
     catalog: str = "default"  # committed catalog data/cabinets/<catalog>.json (procedural source)
-    root: str | None = option(None, "mjcf: an MJCF file or a folder of them; partnet: the folder holding "
+    root: str | None = option(None, "mjcf, urdf: a file or a folder of them; partnet: the folder holding "
                                     "dataset/<id>/mobility.urdf")
-    scale: float | None = option(None, "scale of third-party cabinets (default: libero 2.5, mjcf 1.0, partnet its "
-                                       "own)")
+    scale: float | None = option(None, "scale of third-party cabinets (default: libero 2.5, mjcf and urdf 1.0, "
+                                       "partnet its own)")
     randomize_scale: list[float] = option(None, "procedural cabinets' bodies stretched per episode along "
                                           "depth, width and height by factors drawn from [lo, hi] (handles keep "
                                           "their size); [1, 1]: off",
@@ -322,7 +322,7 @@ class Config:
 
 
 CHOICES = {
-    "cabinets.source": ("procedural", "libero", "mjcf", "partnet"),
+    "cabinets.source": ("procedural", "libero", "mjcf", "urdf", "partnet"),
     "cabinets.split": ("train", "val", "test", "all"),
     "cabinets.split_id": (0, 1, 2, 3),
     "cabinets.train_size": (5, 10, 15),
@@ -481,8 +481,10 @@ def validate(cfg: DictConfig) -> None:
     if cfg.cabinets.source == "partnet" and not cfg.cabinets.root:
         raise UserError("cabinets.source=partnet needs cabinets.root",
                         "pass cabinets.root=PATH (the folder holding dataset/<id>/mobility.urdf)")
-    if cfg.cabinets.source == "mjcf" and not cfg.cabinets.root:
-        raise UserError("cabinets.source=mjcf needs cabinets.root", "pass cabinets.root=<an MJCF .xml or a folder>")
+    if cfg.cabinets.source in ("mjcf", "urdf") and not cfg.cabinets.root:
+        raise UserError(f"cabinets.source={cfg.cabinets.source} needs cabinets.root",
+                        f"pass cabinets.root=<a {'.xml' if cfg.cabinets.source == 'mjcf' else '.urdf'} file or a "
+                        "folder of them>")
     if cfg.cabinets.scale is not None and not 0.05 <= cfg.cabinets.scale <= 20:
         raise UserError(f"bad value for 'cabinets.scale': {cfg.cabinets.scale}", "use a factor in [0.05, 20]")
     stretch = list(cfg.cabinets.randomize_scale)

@@ -1,6 +1,7 @@
-"""The MJCF cabinet source on a cabinet the suite writes itself (tests/mjcf_fixture.py): each conversion, the
-drawers and handles it finds, the cache, the errors, and (sim) the cabinet built by ManiSkill's loader and opened
-by the oracle. LIBERO's wheels are not needed; only the error without them is tested here."""
+"""The MJCF and URDF cabinet sources on a cabinet the suite writes itself (tests/mjcf_fixture.py, and its URDF twin
+tests/urdf_fixture.py): each conversion, the drawers and handles it finds, the cache, the errors, and (sim) the
+cabinet built by ManiSkill's loader and opened by the oracle. LIBERO's wheels are not needed; only the error
+without them is tested here."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import pytest
 
 from decoup.errors import UserError
 from decoup.sim import articulated
-from tests import mjcf_fixture
+from tests import mjcf_fixture, urdf_fixture
 from tests.conftest import assert_user_error, run_cli, run_main
 
 SCALE = 2.0
@@ -127,6 +128,37 @@ def test_missing_mesh_and_bad_file_are_one_line_errors(tmp_path, cache):
     assert_user_error(run_main("cabinets", "list", "cabinets.source=mjcf", "--split", "test"), "cabinets.root")
 
 
+def test_a_urdf_cabinet_is_read_like_its_mjcf_twin(tmp_path, converted, cache):
+    cab, _ = converted
+    twin = articulated.load(urdf_fixture.write(tmp_path / "urdf"), SCALE, "fixture_urdf_cabinet", "urdf")
+    assert set(twin.unusable) == {"side_door"} and "door" in twin.unusable["side_door"]
+    for a, b in zip(cab.targets(), twin.targets(), strict=True):
+        assert (a.link, a.handle_link, a.fwd, a.flat, a.q_lower) == (b.link, b.handle_link, b.fwd, b.flat, b.q_lower)
+        assert a.travel == pytest.approx(b.travel) and b.family == "urdf"
+        assert np.allclose(a.grasp_center, b.grasp_center, atol=1e-6) and np.allclose(a.grasp_half, b.grasp_half)
+    assert twin.size == pytest.approx(cab.size, abs=1e-6)
+    root = ET.parse(twin.model).getroot()
+    meshes = root.findall("asset/mesh")
+    assert len(meshes) == 1 and meshes[0].get("file").endswith("meshes/front.obj")  # found through package://
+    drawer = next(b for b in root.iter("body") if b.get("name") == "bottom_drawer")
+    visual = [g for g in drawer.iter("geom") if g.get("type") == "mesh"]
+    assert visual and all(g.get("contype") == "0" for g in visual)  # a URDF <visual> never collides
+
+
+def test_urdf_joints_and_files_a_cabinet_cannot_have_are_one_line_errors(tmp_path, cache):
+    path = urdf_fixture.write(tmp_path / "urdf")
+    listing = ("cabinets", "list", "cabinets.source=urdf", f"cabinets.root={path.parent}", "--split", "test")
+    proc = run_main(*listing)
+    assert proc.returncode == 0 and "2 usable of 3" in proc.stdout, proc.stderr
+    path.write_text(urdf_fixture.urdf_text().replace('type="revolute"', 'type="floating"'))
+    assert_user_error(run_main(*listing), "door_hinge is floating", "prismatic")
+    other = urdf_fixture.write(tmp_path / "no-mesh")
+    (other.parent / "meshes" / "front.obj").unlink()
+    assert_user_error(run_main(*listing[:3], f"cabinets.root={other}", "--split", "test"), "front.obj", "not found")
+    assert_user_error(run_main("cabinets", "list", "cabinets.source=urdf", "--split", "test"), "cabinets.root",
+                      ".urdf")
+
+
 def test_libero_without_the_extra_names_the_install_command(monkeypatch):
     from decoup.sim import libero
 
@@ -145,8 +177,11 @@ def test_list_names_every_drawer(fixture_file, cache):
 
 
 @pytest.mark.sim
-def test_oracle_opens_both_drawers_of_the_fixture(fixture_file, tmp_path):
-    proc = run_cli("oracle", "cabinets.source=mjcf", f"cabinets.root={fixture_file}", "--split", "test",
+@pytest.mark.parametrize("source", ["mjcf", "urdf"])
+def test_oracle_opens_both_drawers_of_the_fixture(source, fixture_file, tmp_path):
+    if source == "urdf":
+        fixture_file = urdf_fixture.write(tmp_path / "urdf")
+    proc = run_cli("oracle", f"cabinets.source={source}", f"cabinets.root={fixture_file}", "--split", "test",
                    "oracle.episodes_per_cabinet=2", f"outputs_dir={tmp_path / 'out'}")
     assert proc.returncode == 0, proc.stderr[-2000:]
     import json

@@ -346,8 +346,12 @@ def canonical(src: Path, scale: float, mesh_out: Path) -> ET.Element:
         root = ET.parse(src).getroot()
     except ET.ParseError as exc:
         raise UserError(f"{src} is not valid XML ({exc})", "check the MJCF file") from None
+    if root.tag == "robot":
+        from decoup.sim import urdf_mjcf
+
+        root = urdf_mjcf.to_mjcf(root, src.parent)
     if root.tag != "mujoco":
-        raise UserError(f"{src} is not an MJCF file (root <{root.tag}>, expected <mujoco>)", "pass an MJCF .xml")
+        raise UserError(f"{src} is not an MJCF or URDF file (root <{root.tag}>)", "pass an MJCF .xml or a .urdf")
     _inline_includes(root, src.parent)
     comp = _compiler(root, src.parent)
     worlds = root.findall("worldbody")
@@ -693,7 +697,7 @@ def _key(src: Path, scale: float) -> str:
 def load(src: Path, scale: float, cid: str, family: str) -> ArticulatedCabinet:
     """The converted cabinet, from the cache when it is there (a whole folder, renamed into place)."""
     if not src.is_file():
-        raise UserError(f"MJCF file {src} not found", "pass cabinets.root=<an MJCF .xml or a folder of them>")
+        raise UserError(f"cabinet file {src} not found", "pass cabinets.root=<an MJCF .xml, a .urdf or a folder>")
     try:
         key = _key(src, scale)
     except ET.ParseError as exc:
@@ -719,13 +723,17 @@ def load(src: Path, scale: float, cid: str, family: str) -> ArticulatedCabinet:
     return cab
 
 
-def select_files(root: Path, scale: float, ids: list[str]) -> list[ArticulatedCabinet]:
-    """`cabinets.source=mjcf`: one MJCF file, or every .xml of a folder; ids are the file stems."""
-    files = [root] if root.is_file() else sorted(root.glob("*.xml")) if root.is_dir() else []
+SUFFIX = {"mjcf": ".xml", "urdf": ".urdf"}
+
+
+def select_files(root: Path, scale: float, ids: list[str], source: str = "mjcf") -> list[ArticulatedCabinet]:
+    """`cabinets.source=mjcf|urdf`: one file, or every .xml (.urdf) of a folder; ids are the file stems."""
+    files = [root] if root.is_file() else sorted(root.glob(f"*{SUFFIX[source]}")) if root.is_dir() else []
     if not files:
-        raise UserError(f"cabinets.root={root} holds no MJCF file", "point it at an MJCF .xml or a folder of them")
+        raise UserError(f"cabinets.root={root} holds no {source.upper()} file",
+                        f"point it at a {SUFFIX[source]} file or a folder of them")
     by_id = {f.stem: f for f in files}
     unknown = [i for i in ids if i not in by_id]
     if unknown:
         raise UserError(f"unknown cabinet id '{unknown[0]}' under {root}", f"use one of {', '.join(by_id)}")
-    return [load(by_id[i], scale, i, "mjcf") for i in (ids or list(by_id))]
+    return [load(by_id[i], scale, i, source) for i in (ids or list(by_id))]

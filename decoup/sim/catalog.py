@@ -114,20 +114,20 @@ def catalog_for(cab_cfg) -> Catalog:
     return load_catalog(cab_cfg.catalog)
 
 
-THIRD_PARTY = ("libero", "mjcf")  # sources whose cabinets are all test cabinets
+THIRD_PARTY = ("libero", "mjcf", "urdf")  # sources whose cabinets are all test cabinets
 DEFAULT_SET = "default"
 # The cabinet sets a skill is reported on, with the overrides that select each: the default catalog (train, val,
 # test), the out-of-distribution family and LIBERO's cabinets (both test only; LIBERO needs the [libero] extra).
 CABINET_SETS = {DEFAULT_SET: {}, "ood": {"cabinets.catalog": "ood"}, "libero": {"cabinets.source": "libero"}}
 
 
-def _mjcf_select(cab_cfg):
+def _files_select(cab_cfg):
     from pathlib import Path
 
     from decoup.sim import articulated
 
     scale = cab_cfg.scale if cab_cfg.scale is not None else 1.0
-    return articulated.select_files(Path(cab_cfg.root).expanduser(), scale, list(cab_cfg.ids))
+    return articulated.select_files(Path(cab_cfg.root).expanduser(), scale, list(cab_cfg.ids), cab_cfg.source)
 
 
 def select(cab_cfg) -> list[CabinetSpec]:
@@ -143,8 +143,8 @@ def select(cab_cfg) -> list[CabinetSpec]:
         from decoup.sim import libero
 
         return libero.select(cab_cfg)
-    if cab_cfg.source == "mjcf":
-        return _mjcf_select(cab_cfg)
+    if cab_cfg.source in ("mjcf", "urdf"):
+        return _files_select(cab_cfg)
     cat = catalog_for(cab_cfg)
     if cab_cfg.ids:
         unknown = [i for i in cab_cfg.ids if i not in cat.specs]
