@@ -8,6 +8,9 @@ from decoup.errors import UserError
 from decoup.sim import robots
 
 REST_TOL_CM, REST_TOL_DEG = 1.0, 2.0
+# A rig that sees more robot than this share of the fused cloud leaves the vision ensembles little of the cabinet
+# (the mobile Panda's body fills 38% of it from the start pose).
+OCCLUDED_SHARE = 0.75
 
 
 def print_list(cfg) -> int:
@@ -83,6 +86,10 @@ def check(cfg) -> int:
                             "set model.camera_mount to a link of the base (it carries the cameras 1.5 m up)")
         console.print(f"cameras: {seen['handle']} handle, {seen['drawer']} drawer and {seen['robot']} robot points "
                       "of 1200")
+        if seen["robot"] > OCCLUDED_SHARE * len(mask):
+            console.print(f"cameras: warning: the robot's own body fills {seen['robot']} of the {len(mask)} points "
+                          "and hides the cabinet from the body-camera rig; vision variants (robot-v) will see "
+                          "little of the drawer")
         for _ in range(5):
             env.step(torch.zeros(1, u.single_action_space.shape[0]))
     finally:
