@@ -244,6 +244,7 @@ def test_one_skill_many_robots(store):
     # the mobile Panda's robot-s (5 of 10) and Fetch's (10 of 20) beside ee-s (14 of 20): 0.71 of it each
     assert "| mobile_panda | holonomic | robot-s | quick | 0.50 [" in robots
     assert "| fetch | diff_drive | robot-s | quick | 0.50 [0.30, 0.70] | 1 x 20 | 0.71 | 0.50 | 1.20 | 0.10 |" in robots
+    assert "| mobile_panda | holonomic | sac-robot | quick | 0.05 [" in robots  # trained on the robot itself
     assert "fetch" not in _section(text, "Table I")  # Table I is the default robot's
 
 

@@ -521,8 +521,8 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
     """The same skills executed by each robot on the test cabinets (robot-s, robot-v), beside ee-s."""
     lines = ["## One skill, many robots", ""]
     pool = [r for r in results if r.learned and r.standard and r.split == "test" and r.train_size == 15
-            and r.split_id == 0 and not r.locked and r.variant in ("robot-s", "robot-v") and r.controller == "qp"
-            and all(k == "robot.base" for k, _ in r.changed)]
+            and r.split_id == 0 and not r.locked and all(k == "robot.base" for k, _ in r.changed)
+            and (r.variant in ("robot-s", "robot-v") and r.controller == "qp" or r.variant == "sac-robot")]
     if len({r.robot for r in pool}) < 2:
         return lines + ["Fewer than two robots evaluated: run `decoup eval --agent robot --split test robot=fetch` "
                         "(`decoup robots list` shows the robots).", ""]
@@ -544,8 +544,9 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
             rows.append([robot, base, variant, recipe, fmt_success(r), fmt_n(r), ratio,
                          *(f"{a[k]:.2f}" if k in a else "—" for k in ("ee_pos_err_cm", "max_qdot", "qp_solve_ms_p50"))])
     return lines + ["The skills of Table I, unchanged, executed by each robot through the whole-body QP on the test "
-                    "cabinets; robot-s / ee-s is the share of the floating gripper's success the robot keeps "
-                    f"(ee-s: {fmt_success(ee) if ee else '—'}). Robots are files: `decoup robots list`.", ""] + \
+                    "cabinets, beside SAC-robot trained on that robot; robot-s / ee-s is the share of the floating "
+                    f"gripper's success the robot keeps (ee-s: {fmt_success(ee) if ee else '—'}). Robots are files: "
+                    "`decoup robots list`.", ""] + \
         md_table(["robot", "base", "variant", "recipe", "success", "n", "robot-s / ee-s", "EE err (cm)",
                   "max arm |q̇| (rad/s)", "QP p50 (ms)"], rows)
 
