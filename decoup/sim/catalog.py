@@ -114,7 +114,8 @@ def catalog_for(cab_cfg) -> Catalog:
     return load_catalog(cab_cfg.catalog)
 
 
-THIRD_PARTY = ("libero", "mjcf", "urdf")  # sources whose cabinets are all test cabinets
+FILE_SOURCES = ("mjcf", "urdf")  # cabinets read from the user's files by decoup/sim/articulated.py
+THIRD_PARTY = ("libero",) + FILE_SOURCES  # sources whose cabinets are all test cabinets
 DEFAULT_SET = "default"
 # The cabinet sets a skill is reported on, with the overrides that select each: the default catalog (train, val,
 # test), the out-of-distribution family and LIBERO's cabinets (both test only; LIBERO needs the [libero] extra).
@@ -143,7 +144,7 @@ def select(cab_cfg) -> list[CabinetSpec]:
         from decoup.sim import libero
 
         return libero.select(cab_cfg)
-    if cab_cfg.source in ("mjcf", "urdf"):
+    if cab_cfg.source in FILE_SOURCES:
         return _files_select(cab_cfg)
     cat = catalog_for(cab_cfg)
     if cab_cfg.ids:

@@ -48,7 +48,7 @@ def make_env(cfg, *, agent: str = FLOATING, obs_mode: str = "state", cabinets=No
         camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader),
         robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit),
         floating_drive=tuple(floating_drive or cfg.rl.floating_drive),
-        scale_range=tuple(float(v) for v in cfg.cabinets.randomize_scale))
+        scale_range=tuple(cfg.cabinets.randomize_scale))
     return gym.make(ENV_ID, **(args | kwargs))
 
 
