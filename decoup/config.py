@@ -74,6 +74,9 @@ class CameraConfig:
     height: int = 64
     fov_deg: float = 60.0
     shader: str = "minimal"  # minimal | default | rt (rt is slow on CPU)
+    # Where the three body cameras stand on the robot's camera mount (x forward, y left, z up, metres): behind the
+    # base's centre, 1.5 m up. A robot whose head stands in their view moves them in its own file.
+    position: list[float] = field(default_factory=lambda: [-0.1, 0.0, 1.5])
 
 
 @dataclass
@@ -562,6 +565,9 @@ def validate(cfg: DictConfig) -> None:
     if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:
         raise UserError(f"bad value for 'robot.base_vel_limit': {list(cfg.robot.base_vel_limit)}",
                         "give 4 positive limits: x, y (m/s), yaw (rad/s), lift (m/s)")
+    if len(cfg.robot.camera.position) != 3:
+        raise UserError(f"bad value for 'robot.camera.position': {list(cfg.robot.camera.position)}",
+                        "give x, y, z on the camera mount in metres, e.g. robot.camera.position=[-0.1,0,1.5]")
 
 
 def to_yaml(cfg: DictConfig) -> str:

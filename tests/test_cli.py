@@ -51,6 +51,7 @@ def test_default_preset_is_quick():
     (["preset=nope"], "preset/nope"),
     (["robot.camera=3"], "robot.camera"),
     (["robot.camera.width=0"], "robot.camera.width"),
+    (["robot.camera.position=[0,1.5]"], "robot.camera.position"),
     (["sim.open_extent=1.5"], "sim.open_extent"),
     (["controller.track=target"], "controller.track"),
     (["cabinets.source=partnet"], "cabinets.root"),

@@ -83,8 +83,10 @@ def test_a_robot_file_naming_a_missing_frame_is_one_line(tmp_path, monkeypatch):
 def test_each_robot_follows_the_oracle_and_its_cameras_see_the_cabinet(name, tmp_path):
     check = run_cli("robots", "check", f"robot={name}")
     assert check.returncode == 0 and f"robot {name}: ready" in check.stdout, check.stderr[-2000:]
-    # Fetch's head and torso stand in front of the rig the mobile Panda carries; the xArm7 is the Panda's body
-    assert ("hides the cabinet" in " ".join(check.stdout.split())) == (name == "fetch"), check.stdout
+    assert "hides the cabinet" not in " ".join(check.stdout.split()), check.stdout
+    if name == "fetch":  # its head and torso stand in front of the cameras where the mobile Panda carries them
+        check = run_cli("robots", "check", f"robot={name}", "robot.camera.position=[-0.1,0.0,1.5]")
+        assert "hides the cabinet" in " ".join(check.stdout.split()), check.stdout
     proc = run_cli("eval", "--agent", "robot", f"robot={name}", "policy=oracle", "--split", "train",
                    "eval.episodes=2", "eval.seeds=[0]", "eval.workers=1", f"outputs_dir={tmp_path}")
     assert proc.returncode == 0, proc.stderr[-2000:]

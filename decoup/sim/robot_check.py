@@ -83,13 +83,13 @@ def check(cfg) -> int:
         seen = {k: int(mask[:, i].sum()) for i, k in enumerate(("handle", "drawer", "robot"))}
         if seen["drawer"] + seen["handle"] == 0:
             raise UserError(f"robot '{model.name}': the body cameras see no drawer from the start pose",
-                            "set model.camera_mount to a link of the base (it carries the cameras 1.5 m up)")
+                            "set model.camera_mount to a link of the base, or move the cameras (camera.position)")
         console.print(f"cameras: {seen['handle']} handle, {seen['drawer']} drawer and {seen['robot']} robot points "
                       "of 1200")
         if seen["robot"] > OCCLUDED_SHARE * len(mask):
             console.print(f"cameras: warning: the robot's own body fills {seen['robot']} of the {len(mask)} points "
                           "and hides the cabinet from the body-camera rig; vision variants (robot-v) will see "
-                          "little of the drawer")
+                          "little of the drawer (move the cameras in the robot's file: camera.position)")
         for _ in range(5):
             env.step(torch.zeros(1, u.single_action_space.shape[0]))
     finally:

@@ -35,8 +35,8 @@ ROBOT_COLLISION_BIT = 30  # shared with the ground only: the robot does not touc
 # speed) has passed it for one step by a few per cent. The caps sit 5% inside the configured limits, and the QP
 # bounds its commands there too (`control.sync`), so measured joint speeds stay under the limits.
 VEL_CAP_MARGIN = 0.95
-# Three cameras on the base, 1.5 m high, looking forward and down, yawed -40 / 0 / +40 degrees.
-CAMERA_HEIGHT, CAMERA_PITCH, CAMERA_YAWS = 1.5, 0.45, (-0.7, 0.0, 0.7)
+# Three cameras on the base (robot.camera.position), looking forward and down, yawed -40 / 0 / +40 degrees.
+CAMERA_PITCH, CAMERA_YAWS = 0.45, (-0.7, 0.0, 0.7)
 N_PAD_POINTS = 10  # per finger, ManiSkill1's count
 
 
@@ -329,10 +329,11 @@ def body_camera_configs(camera: dict, mount) -> list:
     from mani_skill.sensors.camera import CameraConfig
 
     cams = []
+    at = [float(x) for x in camera["position"]]
     for i, yaw in enumerate(CAMERA_YAWS):
         q = (sapien.Pose(q=_quat_z(yaw)) * sapien.Pose(q=_quat_y(CAMERA_PITCH))).q
         cams.append(CameraConfig(
-            uid=f"body_camera_{i}", pose=sapien.Pose(p=[-0.1, 0.0, CAMERA_HEIGHT], q=q), width=camera["width"],
+            uid=f"body_camera_{i}", pose=sapien.Pose(p=at, q=q), width=camera["width"],
             height=camera["height"], fov=np.deg2rad(camera["fov_deg"]), near=0.05, far=5.0, mount=mount,
             shader_pack=camera["shader"]))
     return cams

@@ -143,6 +143,7 @@ SETTINGS = {"cabinets.scale": VARIANTS, "cabinets.ids": VARIANTS, "cabinets.rand
             "robot.arm_vel_limit": ON_ROBOT, "robot.base_vel_limit": ON_ROBOT,
             "robot.camera.width": VISION_VARIANTS, "robot.camera.height": VISION_VARIANTS,
             "robot.camera.fov_deg": VISION_VARIANTS, "robot.camera.shader": VISION_VARIANTS,
+            "robot.camera.position": VISION_VARIANTS,
             "eval.open_margin": VISION_VARIANTS, "eval.handle_offset": TRUE_STATE_SKILL,
             "eval.handle_noise": TRUE_STATE_SKILL}
 # Keys a result records as its own columns (variant, skill, seeds, controller, robot, locked joints, cabinets,
