@@ -324,8 +324,10 @@ class Config:
                                  "finished shards)")
 
 
+# Cabinets read from the user's files (decoup/sim/articulated.py), each with the suffix of its files.
+FILE_SOURCES = {"mjcf": ".xml", "urdf": ".urdf"}
 CHOICES = {
-    "cabinets.source": ("procedural", "libero", "mjcf", "urdf", "partnet"),
+    "cabinets.source": ("procedural", "libero", *FILE_SOURCES, "partnet"),
     "cabinets.split": ("train", "val", "test", "all"),
     "cabinets.split_id": (0, 1, 2, 3),
     "cabinets.train_size": (5, 10, 15),
@@ -484,10 +486,9 @@ def validate(cfg: DictConfig) -> None:
     if cfg.cabinets.source == "partnet" and not cfg.cabinets.root:
         raise UserError("cabinets.source=partnet needs cabinets.root",
                         "pass cabinets.root=PATH (the folder holding dataset/<id>/mobility.urdf)")
-    if cfg.cabinets.source in ("mjcf", "urdf") and not cfg.cabinets.root:
+    if cfg.cabinets.source in FILE_SOURCES and not cfg.cabinets.root:
         raise UserError(f"cabinets.source={cfg.cabinets.source} needs cabinets.root",
-                        f"pass cabinets.root=<a {'.xml' if cfg.cabinets.source == 'mjcf' else '.urdf'} file or a "
-                        "folder of them>")
+                        f"pass cabinets.root=<a {FILE_SOURCES[cfg.cabinets.source]} file or a folder of them>")
     if cfg.cabinets.scale is not None and not 0.05 <= cfg.cabinets.scale <= 20:
         raise UserError(f"bad value for 'cabinets.scale': {cfg.cabinets.scale}", "use a factor in [0.05, 20]")
     stretch = list(cfg.cabinets.randomize_scale)

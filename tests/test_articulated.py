@@ -105,6 +105,9 @@ def test_cache_is_reused_and_keyed_by_scale(fixture_file, converted, cache):
     assert len([p for p in cache.iterdir() if not p.name.startswith(".")]) == 1
     other = articulated.load(fixture_file, 1.0, "fixture_cabinet", "mjcf")
     assert other.model != cab.model and other.targets()[0].travel == pytest.approx(mjcf_fixture.TRAVEL)
+    mesh = next(fixture_file.parent.rglob("*.obj"))  # an edited mesh is converted again
+    mesh.write_text(mesh.read_text() + "\n# edited\n")
+    assert articulated.load(fixture_file, SCALE, "fixture_cabinet", "mjcf").model != cab.model
 
 
 def test_a_cabinet_with_no_usable_drawer_says_why_per_drawer(tmp_path, cache):

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from decoup.config import FILE_SOURCES
 from decoup.errors import UserError
 from decoup.sim.cabinets import MAX_GRASP_WIDTH, REACH_Z, Target
 
@@ -688,9 +689,21 @@ def cache_root() -> Path:
 
 
 def _key(src: Path, scale: float) -> str:
+    """The file's text with its includes, the scale, the converter, and the size and modification time of every
+    file it names (meshes, textures): an edited mesh is converted again, an unchanged cabinet is not."""
     root = ET.parse(src).getroot()
     _inline_includes(root, src.parent)
-    text = ET.tostring(root) + f"|{scale:.6g}|{CONVERTER_VERSION}|{src.resolve()}".encode()
+    comp = _compiler(root, src.parent)
+    named = []
+    for el in root.iter():
+        name = el.get("file") or el.get("filename")
+        if name:
+            rel = name.split("://", 1)[1].split("/", 1)[-1] if "://" in name else name
+            folders = (comp.meshdir, comp.texturedir, src.parent, *src.parent.parents)
+            path = next((f / rel for f in folders if (f / rel).is_file()), None)
+            st = path.stat() if path is not None else None
+            named.append(f"{name}:{st.st_size}:{st.st_mtime_ns}" if st else f"{name}:missing")
+    text = ET.tostring(root) + f"|{scale:.6g}|{CONVERTER_VERSION}|{src.resolve()}|{'|'.join(named)}".encode()
     return hashlib.sha256(text).hexdigest()[:20]
 
 
@@ -723,15 +736,12 @@ def load(src: Path, scale: float, cid: str, family: str) -> ArticulatedCabinet:
     return cab
 
 
-SUFFIX = {"mjcf": ".xml", "urdf": ".urdf"}
-
-
 def select_files(root: Path, scale: float, ids: list[str], source: str = "mjcf") -> list[ArticulatedCabinet]:
     """`cabinets.source=mjcf|urdf`: one file, or every .xml (.urdf) of a folder; ids are the file stems."""
-    files = [root] if root.is_file() else sorted(root.glob(f"*{SUFFIX[source]}")) if root.is_dir() else []
+    files = [root] if root.is_file() else sorted(root.glob(f"*{FILE_SOURCES[source]}")) if root.is_dir() else []
     if not files:
         raise UserError(f"cabinets.root={root} holds no {source.upper()} file",
-                        f"point it at a {SUFFIX[source]} file or a folder of them")
+                        f"point it at a {FILE_SOURCES[source]} file or a folder of them")
     by_id = {f.stem: f for f in files}
     unknown = [i for i in ids if i not in by_id]
     if unknown:

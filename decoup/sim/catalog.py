@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from omegaconf import OmegaConf
 
-from decoup.config import REPO_ROOT
+from decoup.config import FILE_SOURCES, REPO_ROOT
 from decoup.errors import UserError
 from decoup.sim.cabinets import CabinetSpec, cabinet_id, generate, problems
 
@@ -114,8 +114,7 @@ def catalog_for(cab_cfg) -> Catalog:
     return load_catalog(cab_cfg.catalog)
 
 
-FILE_SOURCES = ("mjcf", "urdf")  # cabinets read from the user's files by decoup/sim/articulated.py
-THIRD_PARTY = ("libero",) + FILE_SOURCES  # sources whose cabinets are all test cabinets
+THIRD_PARTY = ("libero", *FILE_SOURCES)  # sources whose cabinets are all test cabinets
 DEFAULT_SET = "default"
 # The cabinet sets a skill is reported on, with the overrides that select each: the default catalog (train, val,
 # test), the out-of-distribution family and LIBERO's cabinets (both test only; LIBERO needs the [libero] extra).
