@@ -1,9 +1,10 @@
 """Articulated cabinets from MJCF files nobody here made (`cabinets.source=mjcf cabinets.root=PATH`, and LIBERO's
 cabinets through `decoup/sim/libero.py`).
 
-A file is converted once into a cache keyed by its content, the scale and this module's version
-(`$XDG_CACHE_HOME/decoup/mjcf/<key>/`, written whole then renamed into place), into an MJCF that ManiSkill's loader
-reads the way MuJoCo would have, and that the task reads the way it reads a procedural cabinet:
+A file is converted once into a cache keyed by its content, the size and modification time of the files it names,
+the scale and this module's version (`$XDG_CACHE_HOME/decoup/mjcf/<key>/`, written whole then renamed into place),
+into an MJCF that ManiSkill's loader reads the way MuJoCo would have, and that the task reads the way it reads a
+procedural cabinet:
 
 - `<include>` files are inlined wherever they stand, every `<worldbody>` is merged into the first;
 - default classes (with `childclass` inherited down the bodies) are written onto each element, so nothing depends
