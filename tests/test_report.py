@@ -10,7 +10,7 @@ from PIL import Image
 from decoup import config
 from decoup.artifacts import ArtifactStore
 from decoup.stages import report
-from decoup.stats import mean_ci95
+from decoup.stats import mean_ci95, wilson
 from tests.conftest import assert_user_error, run_cli
 
 BASE = config.to_dict(config.load(["preset=smoke"]))
@@ -107,6 +107,12 @@ def _run(store):
 
 def _section(text, title):
     return text.split(f"## {title}")[1].split("\n## ")[0]
+
+
+def test_wilson_interval_stays_within_zero_and_one():
+    assert wilson(0, 30)[0] == 0.0 and wilson(30, 30)[1] == 1.0
+    lo, hi = wilson(5, 30)
+    assert (round(lo, 2), round(hi, 2)) == (0.07, 0.34)
 
 
 def test_ci_by_hand_matches_the_eval_stage():
