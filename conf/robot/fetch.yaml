@@ -6,9 +6,9 @@ name: fetch
 base: diff_drive
 base_vel_limit: [1.0, 1.0, 1.5, 0.1]
 arm_vel_limit: 1.256
-# The body cameras 0.3 m further forward than on the mobile Panda, ahead of Fetch's head: where the Panda's stand,
-# Fetch's head and torso fill 1,090 of the 1,200 fused points and leave the drawer about 20 (in front of the head,
-# 24 robot and 400 drawer points; the mobile Panda 450 and 270).
+# The body cameras 0.3 m further forward than on the mobile Panda, ahead of Fetch's head. `decoup robots check
+# robot=fetch` from the start pose: 24 robot and 513 drawer points of 1,200; with the mobile Panda's placement
+# (robot.camera.position=[-0.1,0.0,1.5]) Fetch's head and torso fill 1,110 and leave the drawer 58.
 camera: {position: [0.2, 0.0, 1.5]}
 model:
   urdf: robots/fetch/fetch.urdf
