@@ -18,7 +18,7 @@ BASE = config.to_dict(config.load(["preset=smoke"]))
 
 def _results(store, variant, split, success, lengths, *, controller=None, train_size=15, split_id=0, locked=(),
              traces=False, run_id=None, skill="oracle", eval_seed=0, episodes=2, track="commanded", evals=None,
-             cabinets=None, robot=None, controller_cfg=None, **metrics):
+             cabinets=None, robot=None, controller_cfg=None, vision=None, **metrics):
     """A results artifact as `decoup eval` writes it: per-seed rates aggregated with the shared mean_ci95. Its
     train_size and split_id are the eval command's; the report takes a learned skill's from the skill."""
     seeds = list(range(len(success)))
@@ -36,7 +36,7 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
                 aggregated=dict(episodes=episodes * len(seeds), seeds=seeds, success_rate=sr, success_ci95=sci,
                                 mean_length=ln, mean_length_ci95=lci, mean_return=-1.0, **metrics),
                 per_seed=[dict(seed=s, success_rate=a, mean_length=b) for s, a, b in zip(seeds, success, lengths)])
-    parents = {} if skill == "oracle" else {"policy": skill}
+    parents = ({} if skill == "oracle" else {"policy": skill}) | ({"vision": vision} if vision else {})
     with store.write("results", schema_version=1, config=cfg, run_id=run_id, parents=parents) as w:
         (w.dir / "eval_info.json").write_text(json.dumps(info))
         with open(w.dir / "episodes.jsonl", "w") as f:
@@ -62,6 +62,17 @@ def _policy(store, agent, success=(0.5,), run_id=None, seed=0, train_size=15, sp
         (w.dir / "metrics.csv").write_text("\n".join(rows) + "\n")
         w.extra.update(agent=agent)
     return w.run_id
+
+
+def _vision(store, robot):
+    """A vision artifact whose ensembles learnt from the clouds of `robot` (its dataset's robot.name)."""
+    cfg = json.loads(json.dumps(BASE))
+    cfg["robot"]["name"] = robot
+    with store.write("dataset", schema_version=1, config=cfg) as w:
+        (w.dir / "info.json").write_text("{}")
+    with store.write("vision", schema_version=1, config=BASE, parents={"dataset": w.run_id}) as v:
+        (v.dir / "metrics.json").write_text("{}")
+    return v.run_id
 
 
 @pytest.fixture
@@ -248,10 +259,33 @@ def test_one_skill_many_robots(store):
     _, text = _run(s)
     robots = _section(text, "One skill, many robots")
     # the mobile Panda's robot-s (5 of 10) and Fetch's (10 of 20) beside ee-s (14 of 20): 0.71 of it each
-    assert "| mobile_panda | holonomic | robot-s | quick | 0.50 [" in robots
-    assert "| fetch | diff_drive | robot-s | quick | 0.50 [0.30, 0.70] | 1 x 20 | 0.71 | 0.50 | 1.20 | 0.10 |" in robots
-    assert "| mobile_panda | holonomic | sac-robot | quick | 0.05 [" in robots  # trained on the robot itself
+    assert "| mobile_panda | holonomic | robot-s | — | quick | 0.50 [" in robots
+    assert "| fetch | diff_drive | robot-s | — | quick | 0.50 [0.30, 0.70] | 1 x 20 | 0.71 | 0.50 | 1.20 | 0.10 |" \
+        in robots
+    assert "| mobile_panda | holonomic | sac-robot | — | quick | 0.05 [" in robots  # trained on the robot itself
     assert "fetch" not in _section(text, "Table I")  # Table I is the default robot's
+
+
+def test_robot_v_rows_keep_apart_ensembles_trained_on_other_robots_clouds(store):
+    s, ids = store
+    def cameras(name):  # the robot's own rig, not the smoke preset's small images
+        return config.to_dict(config.load([f"robot={name}"]))["robot"]["camera"]
+
+    fetch = dict(name="fetch", base="diff_drive", camera=cameras("fetch"))
+    panda_eyes, fetch_eyes = _vision(s, "mobile_panda"), _vision(s, "fetch")
+    _results(s, "robot-v", "test", [0.7], [100], controller="qp", skill=ids["policy"], episodes=10, vision=panda_eyes,
+             robot=dict(name="mobile_panda", camera=cameras("mobile_panda")))
+    _results(s, "robot-v", "test", [0.1], [190], controller="qp", skill=ids["policy"], episodes=10, robot=fetch,
+             vision=panda_eyes)
+    _results(s, "robot-v", "test", [0.3], [170], controller="qp", skill=ids["policy"], episodes=10, robot=fetch,
+             vision=fetch_eyes)  # newer, but another measurement: it must not replace the row above
+    _, text = _run(s)
+    robots = _section(text, "One skill, many robots")
+    assert "| fetch | diff_drive | robot-v | mobile_panda | quick | 0.10 [" in robots
+    assert "| fetch | diff_drive | robot-v | fetch | quick | 0.30 [" in robots
+    assert "| mobile_panda | holonomic | robot-v | mobile_panda | quick | 0.70 [" in robots
+    table = _section(text, "Table I")
+    assert "| robot-v | quick | — | 0.70 [" in table  # the default robot with its own ensembles
 
 
 def test_a_skill_trained_off_a_default_training_setting_is_an_experiment(store):

@@ -44,6 +44,7 @@ import numpy as np
 
 from decoup.config import FILE_SOURCES
 from decoup.errors import UserError
+from decoup.sim import urdf_mjcf
 from decoup.sim.cabinets import MAX_GRASP_WIDTH, REACH_Z, Target
 
 CONVERTER_VERSION = 2
@@ -349,8 +350,6 @@ def canonical(src: Path, scale: float, mesh_out: Path) -> ET.Element:
     except ET.ParseError as exc:
         raise UserError(f"{src} is not valid XML ({exc})", "check the MJCF file") from None
     if root.tag == "robot":
-        from decoup.sim import urdf_mjcf
-
         root = urdf_mjcf.to_mjcf(root, src.parent)
     if root.tag != "mujoco":
         raise UserError(f"{src} is not an MJCF or URDF file (root <{root.tag}>)", "pass an MJCF .xml or a .urdf")
@@ -699,9 +698,7 @@ def _key(src: Path, scale: float) -> str:
     for el in root.iter():
         name = el.get("file") or el.get("filename")
         if name:
-            rel = name.split("://", 1)[1].split("/", 1)[-1] if "://" in name else name
-            folders = (comp.meshdir, comp.texturedir, src.parent, *src.parent.parents)
-            path = next((f / rel for f in folders if (f / rel).is_file()), None)
+            path = urdf_mjcf.find_file(name, (comp.meshdir, comp.texturedir, src.parent, *src.parent.parents))
             st = path.stat() if path is not None else None
             named.append(f"{name}:{st.st_size}:{st.st_mtime_ns}" if st else f"{name}:missing")
     text = ET.tostring(root) + f"|{scale:.6g}|{CONVERTER_VERSION}|{src.resolve()}|{'|'.join(named)}".encode()

@@ -41,12 +41,18 @@ def _place(el: ET.Element, origin) -> None:
     el.set("quat", _fmt(euler.euler2quat(*_floats(origin, "rpy", [0, 0, 0]), axes="sxyz")))
 
 
+def find_file(filename: str, folders) -> Path | None:
+    """A file a model names, in the first of the folders that has it, or None; package://<package>/<path> is read as
+    <path> (robot descriptions ship their package's folder beside the file, not a ROS workspace)."""
+    rel = filename.split("://", 1)[1].split("/", 1)[-1] if "://" in filename else filename
+    return next(((f / rel).resolve() for f in folders if (f / rel).is_file()), None)
+
+
 def _mesh_file(filename: str, base: Path) -> Path:
-    rel = filename.split("://", 1)[1].split("/", 1)[1] if filename.startswith("package://") else filename
-    for folder in (base, *base.parents):
-        if (folder / rel).is_file():
-            return (folder / rel).resolve()
-    raise UserError(f"mesh {filename} (named in a URDF under {base}) not found", "check the URDF's mesh paths")
+    path = find_file(filename, (base, *base.parents))
+    if path is None:
+        raise UserError(f"mesh {filename} (named in a URDF under {base}) not found", "check the URDF's mesh paths")
+    return path
 
 
 class _Writer:

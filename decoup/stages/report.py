@@ -22,7 +22,7 @@ from rich.console import Console
 from rich.table import Table
 
 from decoup import config
-from decoup.artifacts import DATASET, IL_POLICY, POLICY, REPORT, RESULTS, Artifact, ArtifactStore
+from decoup.artifacts import DATASET, IL_POLICY, POLICY, REPORT, RESULTS, VISION, Artifact, ArtifactStore
 from decoup.errors import UserError
 from decoup.sim.catalog import CABINET_SETS, DEFAULT_SET
 from decoup.stats import mean_ci95, wilson
@@ -75,6 +75,7 @@ class Result:
     changed: tuple[tuple[str, object], ...] = ()
     cabinets: str = DEFAULT_SET  # the cabinets evaluated on: a key of CABINET_SETS, or another source's name
     robot: str = "mobile_panda"  # the robot of robot variants (robot.name); Table I's is the configuration default
+    vision_robot: str | None = None  # the robot whose clouds trained the ensembles of a vision variant
 
     @property
     def learned(self) -> bool:
@@ -210,6 +211,14 @@ def _result(art: Artifact, store: ArtifactStore) -> Result:
                changed=_changed(art.manifest.get("config", {}), info["variant"]),
                cabinets=cabinet_set(art.manifest.get("config", {})),
                robot=art.manifest.get("config", {}).get("robot", {}).get("name", "mobile_panda"))
+    vision = art.manifest.get("parents", {}).get(VISION)
+    if vision is not None:
+        from decoup.vision import artifact as vision_artifact
+
+        seen_by = vision_artifact.trained_robot(store, vision)
+        # Ensembles trained on another body's clouds are an experiment beside the robot's own, never pooled with it.
+        other = (("eval.vision", vision),) if seen_by != r.robot else ()
+        r = replace(r, vision_robot=seen_by, changed=r.changed + other)
     if not r.learned:
         return r
     kind = IL_POLICY if r.variant in IL_VARIANTS else POLICY
@@ -522,7 +531,7 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
     """The same skills executed by each robot on the test cabinets (robot-s, robot-v), beside ee-s."""
     lines = ["## One skill, many robots", ""]
     pool = [r for r in results if r.learned and r.standard and r.split == "test" and r.train_size == 15
-            and r.split_id == 0 and not r.locked and all(k == "robot.base" for k, _ in r.changed)
+            and r.split_id == 0 and not r.locked and all(k in ("robot.base", "eval.vision") for k, _ in r.changed)
             and (r.variant in ("robot-s", "robot-v") and r.controller == "qp" or r.variant == "sac-robot")]
     if len({r.robot for r in pool}) < 2:
         return lines + ["Fewer than two robots evaluated: run `decoup eval --agent robot --split test robot=fetch` "
@@ -542,13 +551,14 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
             ratio = (f"{_num(r.agg.get('success_rate')) / _num(ee.agg['success_rate']):.2f}"
                      if ee is not None and variant == "robot-s" and _num(ee.agg.get("success_rate")) > 0 else "—")
             a = r.agg
-            rows.append([robot, base, variant, recipe, fmt_success(r), fmt_n(r), ratio,
+            rows.append([robot, base, variant, r.vision_robot or "—", recipe, fmt_success(r), fmt_n(r), ratio,
                          *(f"{a[k]:.2f}" if k in a else "—" for k in ("ee_pos_err_cm", "max_qdot", "qp_solve_ms_p50"))])
     return lines + ["The skills of Table I, unchanged, executed by each robot through the whole-body QP on the test "
                     "cabinets, beside SAC-robot trained on that robot; robot-s / ee-s is the share of the floating "
                     f"gripper's success the robot keeps (ee-s: {fmt_success(ee) if ee else '—'}). Robots are files: "
                     "`decoup robots list`.", ""] + \
-        md_table(["robot", "base", "variant", "recipe", "success", "n", "robot-s / ee-s", "EE err (cm)",
+        md_table(["robot", "base", "variant", "ensembles' clouds", "recipe", "success", "n", "robot-s / ee-s",
+                  "EE err (cm)",
                   "max arm |q̇| (rad/s)", "QP p50 (ms)"], rows)
 
 
