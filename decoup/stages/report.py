@@ -558,8 +558,7 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
                     f"gripper's success the robot keeps (ee-s: {fmt_success(ee) if ee else '—'}). Robots are files: "
                     "`decoup robots list`.", ""] + \
         md_table(["robot", "base", "variant", "ensembles' clouds", "recipe", "success", "n", "robot-s / ee-s",
-                  "EE err (cm)",
-                  "max arm |q̇| (rad/s)", "QP p50 (ms)"], rows)
+                  "EE err (cm)", "max arm |q̇| (rad/s)", "QP p50 (ms)"], rows)
 
 
 def section_experiments(results: list[Result], prov: Provenance) -> list[str]:
