@@ -5,8 +5,9 @@ staged reward), with the floating gripper or the mobile Panda.
 on the GPU backend):
 - the cabinet, drawn from the configured split; the target drawer, drawn among its drawers;
 - drawer joint friction U(0.05, 0.15) and damping U(5, 20), as ManiSkill1;
-- with `scale_range` (`cabinets.randomize_scale`) off [1, 1], the cabinet's body stretched along depth, width and
-  height by factors drawn from it independently (`CabinetSpec.stretched`; procedural cabinets only);
+- unless `scale_range` (`cabinets.randomize_scale`) is [1, 1] (off, the default), the cabinet's body stretched
+  along depth, width and height by factors drawn from it independently (`CabinetSpec.stretched`; procedural
+  cabinets only);
 - the robot base 1.6-1.8 m from the cabinet centre at bearing 0.9pi-1.1pi, facing it within +-0.05pi
   (ManiSkill1's placement); the floating gripper starts where the robot's hand rests for that base pose,
   plus small noise. All drawers start closed.
