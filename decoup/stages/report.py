@@ -203,7 +203,9 @@ def _changed(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
     return tuple(out)
 
 
-def _result(art: Artifact, store: ArtifactStore) -> Result:
+def _result(art: Artifact, trained, seen_by) -> Result:
+    """A results artifact as a Result; `trained(kind, ref)` is `_trained` and `seen_by(vision)` the robot whose
+    clouds trained a vision artifact, both memoized by the caller: many results share one skill and one vision."""
     info = json.loads(art.file("eval_info.json").read_text())
     r = Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
                split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
@@ -213,26 +215,28 @@ def _result(art: Artifact, store: ArtifactStore) -> Result:
                robot=art.manifest.get("config", {}).get("robot", {}).get("name", "mobile_panda"))
     vision = art.manifest.get("parents", {}).get(VISION)
     if vision is not None:
-        from decoup.vision import artifact as vision_artifact
-
-        seen_by = vision_artifact.trained_robot(store, vision)
+        robot = seen_by(vision)
         # Ensembles trained on another body's clouds are an experiment beside the robot's own, never pooled with it.
-        other = (("eval.vision", vision),) if seen_by != r.robot else ()
-        r = replace(r, vision_robot=seen_by, changed=r.changed + other)
+        other = (("eval.vision", vision),) if robot != r.robot else ()
+        r = replace(r, vision_robot=robot, changed=r.changed + other)
     if not r.learned:
         return r
     kind = IL_POLICY if r.variant in IL_VARIANTS else POLICY
-    seed, recipe, train_size, split_id, trained = _trained(store, kind, r.skill)
-    return replace(r, seed=seed, recipe=recipe, train_size=train_size, split_id=split_id, changed=r.changed + trained)
+    seed, recipe, train_size, split_id, off = trained(kind, r.skill)
+    return replace(r, seed=seed, recipe=recipe, train_size=train_size, split_id=split_id, changed=r.changed + off)
 
 
 def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
     """The newest result of each group, and one note per artifact that could not be read."""
+    from decoup.vision import artifact as vision_artifact
+
+    trained = functools.cache(functools.partial(_trained, store))
+    seen_by = functools.cache(functools.partial(vision_artifact.trained_robot, store))
     newest: dict[tuple, Result] = {}
     skipped = []
     for art in store.list(RESULTS):  # oldest first, so a later run replaces an earlier one
         try:
-            r = _result(art, store)
+            r = _result(art, trained, seen_by)
         except (OSError, ValueError, KeyError, TypeError, UserError) as exc:
             skipped.append(f"`{art.id}` ({type(exc).__name__}: {exc})")
             continue
