@@ -16,6 +16,21 @@ from collections.abc import Callable
 from decoup import __version__
 from decoup.errors import UserError
 
+ADDING_A_ROBOT = """\
+adding a robot:
+  1. Copy conf/robot/fetch.yaml. Set model.urdf (under mani_skill's assets, or an absolute path; a
+     `graft` puts another arm on a body). Name the base group (x, y, yaw, lift), the arm joints, the
+     two fingers, their links and pad lines, joints to hold still, and the camera mount (a base link;
+     camera.position moves the body cameras on it, as Fetch's file does to see past its head).
+  2. Set hand_link and hand_offset: where the skill's hand frame (approach along z, fingers along y,
+     10.34 cm behind the fingertips) sits on that link. Set finger_range (the fingers' positions for
+     the skill's closed and open), the velocity limits and base (holonomic or diff_drive).
+  3. decoup robots check robot=<name>: the names exist in the URDF, placo and SAPIEN load it, the
+     rest pose puts the hand where the floating gripper starts (if not, it prints an IK-found rest to
+     paste), and the body cameras see the cabinet (a warning when the robot's own body fills most of
+     their cloud). Then: decoup eval --agent robot robot=<name> policy=oracle
+"""
+
 EPILOG = """\
 configuration: every command takes hydra overrides, key=value, after its flags, e.g.
   decoup config show preset=smoke cabinets.split=test outputs_dir=/tmp/runs
@@ -233,7 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
                  stage("preview_cabinets"))
     rob = sub.add_parser("robots", help="list the robots, or check one",
                          description="Robots are files: conf/robot/<name>.yaml (joints, hand, cameras, rest pose) "
-                                     "plus a URDF. Pick one with robot=<name> on any command.")
+                                     "plus a URDF. Pick one with robot=<name> on any command.",
+                         epilog=ADDING_A_ROBOT, formatter_class=argparse.RawDescriptionHelpFormatter)
     rob_sub = rob.add_subparsers(dest="subcommand", metavar="<subcommand>", parser_class=OneLineParser, required=True)
     _add_command(rob_sub, "list", "list the robots there are files for",
                  "List the robots of conf/robot/: URDF, the QP's joints, fingers, hand link, base kind, arm speed "
