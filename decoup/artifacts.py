@@ -162,6 +162,7 @@ class ArtifactWriter:
     run_id: str
     metrics: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)  # stage-specific manifest fields, e.g. state_layout
+    cost: Any = None  # the stage's decoup.cost.Cost: its summary, taken at publication, is the manifest's `cost`
 
 
 class ArtifactStore:
@@ -201,6 +202,7 @@ class ArtifactStore:
                 "files": files,
                 "metrics": writer.metrics,
                 **writer.extra,
+                **({"cost": writer.cost.summary()} if writer.cost is not None else {}),
             }
             write_manifest(tmp, manifest)
             os.rename(tmp, final)  # atomic on one filesystem: the artifact appears whole or not at all

@@ -77,6 +77,11 @@ class CameraConfig:
     # Where the three body cameras stand on the robot's camera mount (x forward, y left, z up, metres): behind the
     # base's centre, 1.5 m up. A robot whose head stands in their view moves them in its own file.
     position: list[float] = field(default_factory=lambda: [-0.1, 0.0, 1.5])
+    # How every camera draws the robot (and the floating gripper): with its collision geometry, or its visual
+    # meshes. Its points are masked out of the cloud, so only its silhouette (what it hides) matters; the visual
+    # meshes are hundreds of thousands of triangles that a CPU rasterizer draws at 6x the cost of the whole rest of
+    # the step (BENCHMARKS.md "Simulation speed"). `visual` for pictures that show the robot as it looks.
+    draw_robot: str = "collision"
 
 
 @dataclass
@@ -332,6 +337,7 @@ CHOICES = {
     "cabinets.split_id": (0, 1, 2, 3),
     "cabinets.train_size": (5, 10, 15),
     "robot.camera.shader": ("minimal", "default", "rt"),
+    "robot.camera.draw_robot": ("collision", "visual"),
     "preview.shader": ("minimal", "default", "rt"),
     "sim.backend": ("physx_cpu", "physx_cuda"),
     "sim.render_backend": ("auto", "cpu", "gpu"),

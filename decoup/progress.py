@@ -33,14 +33,22 @@ def rate(task) -> float | None:
     return speed
 
 
+def rate_text(speed: float | None, unit: str) -> str:
+    """'12.3 steps/s', or seconds per unit where fewer than one a second (a 25 s episode: '25.0 s/episode')."""
+    if not speed:
+        return f"      - {unit}/s"
+    if speed < 1:
+        return f"{1 / speed:7.1f} s/{unit.removesuffix('s')}"
+    return f"{speed:7.1f} {unit}/s"
+
+
 class RateColumn(ProgressColumn):
     def __init__(self, unit: str):
         super().__init__()
         self.unit = unit
 
     def render(self, task) -> Text:
-        speed = rate(task)
-        return Text(f"{speed:7.1f} {self.unit}/s" if speed else f"      - {self.unit}/s", style="cyan")
+        return Text(rate_text(rate(task), self.unit), style="cyan")
 
 
 class _Progress(Progress):
@@ -68,7 +76,8 @@ class _Progress(Progress):
             if remaining is None and speed and t.total:
                 remaining = (t.total - t.completed) / speed
             eta = f"{remaining:.0f}s" if remaining is not None else "-"
-            print(f"[{t.description}] {t.completed:.0f}/{t.total:.0f} {self.unit}, {speed:.1f} {self.unit}/s, "
+            speed_text = rate_text(speed, self.unit).strip()
+            print(f"[{t.description}] {t.completed:.0f}/{t.total:.0f} {self.unit}, {speed_text}, "
                   f"eta {eta}, {t.fields.get('status', '')}", file=sys.stderr, flush=True)
 
 

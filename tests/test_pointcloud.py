@@ -81,3 +81,33 @@ def test_robot_cameras_give_1200_points_with_handle_mask_when_in_view():
         assert torch.equal(again["pointcloud"]["xyz"], first["pointcloud"]["xyz"])
     finally:
         env.close()
+
+
+@pytest.mark.sim
+def test_the_robot_drawn_with_its_collision_geometry_hides_what_its_meshes_hide():
+    """The body cameras draw the robot with its collision shapes (robot.camera.draw_robot=collision): its own
+    points stay in the cloud's robot mask and it occludes the cabinet about as its visual meshes do."""
+    from mani_skill.envs.sapien_env import BaseEnv
+
+    counts = {}
+    for draw in ("visual", "collision"):
+        cfg = config.load(["preset=smoke", "robot.camera.width=64", "robot.camera.height=64",
+                           f"robot.camera.draw_robot={draw}"])
+        env = make_env(cfg, agent="mobile_panda", obs_mode="pointcloud")
+        u = env.unwrapped
+        try:
+            rows = []
+            for seed in range(3):
+                obs, _ = env.reset(seed=seed)
+                for _ in range(3):
+                    obs, *_ = env.step(env.action_space.sample() * 0)
+                raw = BaseEnv.get_obs(u, None, unflattened=True)["pointcloud"]["segmentation"][0, :, 0]
+                robot = int(torch.isin(raw, u.seg_ids["robot"]).sum())
+                drawer = int((raw == u.seg_ids["drawer"][0]).sum() + (raw == u.seg_ids["handle"][0]).sum())
+                rows.append((robot, drawer))
+                assert obs["pointcloud"]["mask"][0, :, 2].sum() > 0  # the robot is in its own cloud, masked
+            counts[draw] = torch.tensor(rows, dtype=torch.float32)
+        finally:
+            env.close()
+    ratio = counts["collision"] / counts["visual"]
+    assert bool(((ratio > 0.9) & (ratio < 1.1)).all()), counts

@@ -94,3 +94,21 @@ def test_each_robot_follows_the_oracle_and_its_cameras_see_the_cabinet(name, tmp
     assert info["success_rate"] == 1.0 and info["ee_pos_err_cm"] < 2.0, info
     if name == "fetch":
         assert info["max_base_sideways"] < 0.05, info  # its wheels: no sliding in the simulator either
+
+
+def test_a_robot_drawn_with_its_collision_geometry_keeps_every_shape_that_hides_the_scene():
+    from decoup.sim.robots import collision_drawn_text
+
+    urdf = """<robot name="r">
+      <link name="a"><visual><geometry><mesh filename="/m/a.glb"/></geometry></visual>
+        <collision><origin xyz="0 0 0.1"/><geometry><box size="1 1 1"/></geometry></collision></link>
+      <link name="b"><visual><geometry><mesh filename="/m/b.glb"/></geometry></visual></link>
+      <link name="c"/></robot>"""
+    root = ET.fromstring(collision_drawn_text(urdf))
+    links = {ln.get("name"): ln for ln in root.findall("link")}
+    (a_visual,) = links["a"].findall("visual")
+    assert a_visual.find("geometry/box").get("size") == "1 1 1" and a_visual.find("origin").get("xyz") == "0 0 0.1"
+    assert len(links["a"].findall("collision")) == 1
+    # No collision geometry: its meshes stay, so it still hides what it hides.
+    assert links["b"].find("visual/geometry/mesh").get("filename") == "/m/b.glb"
+    assert not links["c"].findall("visual")

@@ -125,9 +125,12 @@ class DecoupDrawerEnv(BaseEnv):
         """This world's agent: the registered class with this world's settings (drive, limits, cameras) as class
         attributes of a subclass of its own, since ManiSkill builds agents from a class; worlds of both kinds with
         other settings share a process."""
+        from decoup.sim.robots import agent_class, drawn_urdf, robot_urdf
+
         if self.robot_uids == self.FLOATING:
-            return type("DecoupFloatingGripperWorld", (fg.DecoupFloatingGripper,), dict(drive=self.floating_drive))
-        from decoup.sim.robots import agent_class
+            urdf = drawn_urdf(robot_urdf(fg.SHIPPED_URDF), self.camera_cfg["draw_robot"])
+            return type("DecoupFloatingGripperWorld", (fg.DecoupFloatingGripper,),
+                        dict(drive=self.floating_drive, urdf_path=str(urdf)))
 
         return agent_class(self.robot_model, self.camera_cfg, self.robot_limits["base"], self.robot_limits["arm"])
 

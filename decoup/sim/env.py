@@ -46,7 +46,7 @@ def make_env(cfg, *, agent: str = FLOATING, obs_mode: str = "state", cabinets=No
         sim_backend=cfg.sim.backend, render_backend=render_device_for(cfg.sim.render_backend),
         open_extent=cfg.sim.open_extent, max_episode_steps=cfg.sim.max_episode_steps,
         camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader,
-                    position=list(cam.position)),
+                    position=list(cam.position), draw_robot=cam.draw_robot),
         robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit),
         floating_drive=tuple(floating_drive or cfg.rl.floating_drive),
         scale_range=tuple(cfg.cabinets.randomize_scale))

@@ -19,6 +19,7 @@ from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.floating_panda_gripper import FloatingPandaGripper
 from scipy.spatial.transform import Rotation
 
+SHIPPED_URDF = "robots/panda/panda_v2_gripper.urdf"  # ManiSkill's, under its assets (FloatingPandaGripper's)
 MAX_LIN_VEL = 0.5  # m/s
 MAX_ANG_VEL = 1.0  # rad/s
 JOINT_VEL_SCALE = np.array([MAX_LIN_VEL] * 3 + [MAX_ANG_VEL] * 3)  # normalized action -> virtual joint velocity

@@ -293,6 +293,32 @@ def robot_urdf(ref: str, graft: tuple[tuple[str, str], ...] = ()) -> Path:
     return cached_text_file(src.stem, ".urdf", text)
 
 
+def collision_drawn_text(text: str) -> str:
+    """The same robot drawn with its collision geometry: each link's <visual> elements replaced by copies of its
+    <collision> ones (same origin, same geometry). A link without collision geometry keeps its visuals, so that
+    everything that hides the scene from the cameras still does."""
+    root = ET.fromstring(text)
+    for link in root.findall("link"):
+        collisions = link.findall("collision")
+        if not collisions:
+            continue
+        for el in link.findall("visual"):
+            link.remove(el)
+        for el in collisions:
+            visual = ET.SubElement(link, "visual")
+            for child in el:
+                visual.append(child)
+    return ET.tostring(root, encoding="unicode")
+
+
+def drawn_urdf(urdf: Path, draw: str) -> Path:
+    """The URDF a world loads for a robot drawn as `robot.camera.draw_robot` says (`collision` or `visual`)."""
+    if draw == "visual":
+        return urdf
+    return cached_text_file(f"{urdf.stem.split('.')[0]}_collision_drawn", ".urdf",
+                            collision_drawn_text(urdf.read_text()))
+
+
 def kinematics_urdf_text(text: str) -> str:
     """placo (pinocchio + urdfdom) wants no mesh geometry and effort/velocity on every <limit>; continuous joints
     become revolute ones with wide limits, so that positions and velocities have the same size."""
@@ -354,7 +380,8 @@ def agent_class(model: RobotModel, camera: dict, base_vel_limit, arm_vel_limit: 
 
     fingers = {link: dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1) for link in model.finger_links}
     return type(f"DecoupRobot_{model.name}", (DecoupRobot,), dict(
-        uid=model.uid, urdf_path=str(model.urdf_path()), model=model, camera=dict(camera),
+        uid=model.uid, urdf_path=str(drawn_urdf(model.urdf_path(), camera["draw_robot"])), model=model,
+        camera=dict(camera),
         base_vel_limit=tuple(base_vel_limit), arm_vel_limit=float(arm_vel_limit),
         urdf_config=dict(_materials=dict(gripper=dict(static_friction=2.0, dynamic_friction=2.0, restitution=0.0)),
                          link=fingers)))

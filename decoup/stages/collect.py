@@ -25,6 +25,7 @@ from rich.console import Console
 
 from decoup import config, seeds
 from decoup.artifacts import DATASET, POLICY, ArtifactStore
+from decoup.cost import Cost
 from decoup.errors import UserError
 from decoup.processes import claim
 from decoup.progress import progress
@@ -182,16 +183,18 @@ def _collect(cfg, store, work, console) -> int:
     if len(todo) < len(plan):
         console.print(f"resuming: {len(plan) - len(todo)} of {len(plan)} shards complete in {work}")
     t0 = time.time()
+    cost = Cost()
     budget = sum(len(plan[i]) for i in todo) * cfg.collect.max_steps
-    with progress("frames") as bar:
+    with progress("frames") as bar, cost.phase("episodes", unit="frames") as phase:
         task = bar.add_task("collect", total=budget, status=f"{len(todo)} shards to write")
         serial = cfg.collect.workers <= 1  # then progress per frame, else per shard
         jobs = [(str(paths[i]), plan[i]) for i in todo]
         done = run_jobs(_shard_maker, (config.to_dict(cfg), str(store.root)), jobs, cfg.collect.workers,
                         ordered=False, local=dict(on_frame=lambda: bar.advance(task)))
         for n, (_, info) in enumerate(done):
+            phase.count += info["frames"]
             bar.update(task, advance=0 if serial else info["frames"], status=f"shard {n + 1}/{len(todo)}")
-    return _publish(cfg, store, paths, plan, time.time() - t0, work)
+    return _publish(cfg, store, paths, plan, time.time() - t0, work, cost)
 
 
 def _link_or_copy(src: Path, dst: Path) -> None:
@@ -201,7 +204,7 @@ def _link_or_copy(src: Path, dst: Path) -> None:
         shutil.copy2(src, dst)
 
 
-def _publish(cfg, store, paths, plan, wall, work) -> int:
+def _publish(cfg, store, paths, plan, wall, work, cost) -> int:
     from decoup.viz.mcap_io import shard_metadata
 
     shards, frames, successes = [], 0, 0
@@ -225,6 +228,7 @@ def _publish(cfg, store, paths, plan, wall, work) -> int:
                          wall_s=round(wall, 1), frames_per_s_wall=round(frames / max(wall, 1e-6), 2))
         w.extra.update(state_layout=LAYOUT.version, split=cfg.cabinets.split, frames=frames, demos=cfg.collect.demos,
                        cabinets=[s.id for s in catalog.select(cfg.cabinets)])
+        w.cost = cost
         if cfg.collect.demos:
             w.extra.update(robot_state_layout=state_layout(cfg, cfg.robot.name).version)
     shutil.rmtree(work, ignore_errors=True)

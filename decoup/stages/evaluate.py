@@ -26,6 +26,7 @@ from rich.table import Table
 
 from decoup import config, seeds, threads
 from decoup.artifacts import IL_POLICY, POLICY, PRODUCERS, RESULTS, VISION, ArtifactStore
+from decoup.cost import Cost
 from decoup.errors import UserError
 from decoup.progress import progress
 from decoup.rollout import Hook, run_jobs
@@ -237,11 +238,13 @@ def run(cfg) -> int:
     from decoup.artifacts import new_run_id
 
     rec_dir = store.root / KIND / f".recordings-{new_run_id()}"  # moved into the artifact when it is published
-    with progress("episodes") as bar:
+    cost = Cost()
+    with progress("episodes") as bar, cost.phase("episodes", unit="env steps") as phase:
         task = bar.add_task(f"eval {variant}", total=len(jobs), status="")
 
         def done(job, res):
             results[job] = res
+            phase.count += res[0]["length"]
             rate = np.mean([r[0]["success"] for r in results.values()])
             bar.update(task, advance=1, status=f"success {rate:.2f}")
 
@@ -257,10 +260,10 @@ def run(cfg) -> int:
         for job, res in run_jobs(_evaluator, (config.to_dict(cfg), str(store.root)), rest, cfg.eval.workers):
             done(job, res)
     episodes = [results[j][0] for j in jobs]
-    return _publish(cfg, store, variant, policy_ref, episodes, [results[j][1] for j in jobs], rec_dir)
+    return _publish(cfg, store, variant, policy_ref, episodes, [results[j][1] for j in jobs], rec_dir, cost)
 
 
-def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir) -> int:
+def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir, cost) -> int:
     import shutil
 
     summary = aggregate(episodes, list(cfg.eval.seeds))
@@ -287,6 +290,7 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir) -> int:
             shutil.move(str(rec_dir), str(w.dir / "recordings"))
         w.metrics.update(summary)
         w.extra.update(variant=variant, skill=policy_ref)
+        w.cost = cost
     _print(variant, cfg, summary, store.root / KIND / w.run_id)
     return 0
 

@@ -17,6 +17,7 @@ from rich.table import Table
 
 from decoup import config, seeds
 from decoup.artifacts import ORACLE, ArtifactStore
+from decoup.cost import Cost
 from decoup.progress import progress
 from decoup.rollout import Hook, Rollout
 from decoup.sim import catalog
@@ -75,8 +76,9 @@ def run(cfg) -> int:
     rollout = Rollout(cfg, specs, None, "ee")
     episodes = []
     t0 = time.time()
+    cost = Cost()
     try:
-        with progress("episodes") as bar:
+        with progress("episodes") as bar, cost.phase("episodes", unit="env steps") as phase:
             task = bar.add_task("oracle", total=len(specs) * n_per, status="")
             for ci, spec in enumerate(specs):
                 for e in range(n_per):
@@ -86,6 +88,7 @@ def run(cfg) -> int:
                                              hooks=[StageTrace()])
                     episodes.append(dict(cabinet=spec.id, seed=seed, drawer=k, handle=spec.drawers[k].handle.family,
                                          **res))
+                    phase.count += res["length"]
                     rate = np.mean([ep["success"] for ep in episodes])
                     bar.update(task, advance=1, status=f"success {rate:.2f}")
     finally:
@@ -99,6 +102,7 @@ def run(cfg) -> int:
                 f.write(json.dumps(ep) + "\n")
         reward_by_stage(episodes, w.dir / "reward_by_stage.png")
         w.metrics.update(summary)
+        w.cost = cost
     table = Table(title=f"oracle on {summary['cabinets']} cabinets ({cfg.cabinets.split}), {len(episodes)} episodes")
     for col in ("success", "mean length", "reward rises by stage", *summary["success_by_handle"]):
         table.add_column(col)

@@ -22,7 +22,7 @@ from rich.console import Console
 from rich.table import Table
 
 from decoup import config
-from decoup.artifacts import DATASET, IL_POLICY, POLICY, REPORT, RESULTS, VISION, Artifact, ArtifactStore
+from decoup.artifacts import DATASET, IL_POLICY, POLICY, PRODUCERS, REPORT, RESULTS, VISION, Artifact, ArtifactStore
 from decoup.errors import UserError
 from decoup.sim.catalog import CABINET_SETS, DEFAULT_SET
 from decoup.stats import mean_ci95, wilson
@@ -144,7 +144,7 @@ SETTINGS = {"cabinets.scale": VARIANTS, "cabinets.ids": VARIANTS, "cabinets.rand
             "robot.arm_vel_limit": ON_ROBOT, "robot.base_vel_limit": ON_ROBOT,
             "robot.camera.width": VISION_VARIANTS, "robot.camera.height": VISION_VARIANTS,
             "robot.camera.fov_deg": VISION_VARIANTS, "robot.camera.shader": VISION_VARIANTS,
-            "robot.camera.position": VISION_VARIANTS,
+            "robot.camera.position": VISION_VARIANTS, "robot.camera.draw_robot": VISION_VARIANTS,
             "eval.open_margin": VISION_VARIANTS, "eval.handle_offset": TRUE_STATE_SKILL,
             "eval.handle_noise": TRUE_STATE_SKILL}
 # Keys a result records as its own columns (variant, skill, seeds, controller, robot, locked joints, cabinets,
@@ -643,6 +643,61 @@ def _print(header: list[str], rows: list[list[str]], path: Path) -> None:
     console.print(f"report: {path}")
 
 
+def _lineage(store: ArtifactStore, ids) -> list[Artifact]:
+    """The artifacts with these ids and every artifact they were made from, oldest first."""
+    seen: dict[str, Artifact] = {}
+    todo = list(ids)
+    while todo:
+        art_id = todo.pop()
+        if art_id in seen:
+            continue
+        kind = next((k for k in PRODUCERS if (store.root / k / art_id).is_dir()), None)
+        if kind is None:
+            continue
+        try:
+            art = store.resolve(kind, art_id, verify=False)
+        except UserError:
+            continue
+        seen[art_id] = art
+        todo += list(art.manifest.get("parents", {}).values())
+    return sorted(seen.values(), key=lambda a: a.manifest.get("created", ""))
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds / 60:.1f} min" if seconds >= 60 else f"{seconds:.0f} s"
+
+
+def section_cost(store: ArtifactStore, prov: Provenance) -> list[str]:
+    """Where the time went: each artifact behind the report (and those it was made from) with its stage's
+    wall-clock, share, CPU and the rate of its longest phase, from the manifests' `cost`."""
+    arts = [a for a in _lineage(store, prov.cites) if "cost" in a.manifest]
+    lines = ["## Where the time went", ""]
+    if not arts:
+        return lines + ["No artifact behind this report records its cost (made before stages recorded it).", ""]
+    total = sum(a.manifest["cost"]["wall_s"] for a in arts)
+    by_stage: dict[str, float] = {}
+    rows = []
+    for a in arts:
+        c = a.manifest["cost"]
+        by_stage[a.kind] = by_stage.get(a.kind, 0.0) + c["wall_s"]
+        phases = sorted(c["phases"].items(), key=lambda kv: -kv[1]["wall_s"])
+        main = next(((n, p) for n, p in phases if "per_s" in p), None)
+        rate = f"{main[0]}: {main[1]['per_s']:.1f} {main[1]['unit']}/s" if main else "-"
+        split = ", ".join(f"{n} {p['share']:.0%}" for n, p in phases[:3])
+        rows.append([PRODUCERS[a.kind].removeprefix("decoup "), f"`{a.id}`", _minutes(c["wall_s"]),
+                     f"{c['wall_s'] / max(total, 1e-9):.1%}", f"{c['cpu_s'] / max(c['wall_s'], 1e-9):.2f}", rate,
+                     split])
+    lines += [f"{len(arts)} artifacts, {_minutes(total)} of wall-clock in all (each stage alone; stages that ran "
+              "side by side overlap). CPU / wall above 1: work ran in parallel processes.", ""]
+    lines += md_table(["stage", "wall", "share"],
+                      [[PRODUCERS[k].removeprefix("decoup "), _minutes(v), f"{v / max(total, 1e-9):.1%}"]
+                       for k, v in sorted(by_stage.items(), key=lambda kv: -kv[1])])
+    lines += [""]
+    lines += md_table(["stage", "artifact", "wall", "share", "CPU / wall", "rate of its longest phase",
+                       "phases (share of its wall)"], rows)
+    return lines + [""]
+
+
 def build(results: list[Result], policies: dict[str, Artifact], skipped: list[str], root: Path, out: Path,
           vel_limit: float) -> tuple[str, list[str], list[list[str]], Provenance]:
     """report.md's text (figures written to `out`), Table I's header and rows, and where each number came from."""
@@ -660,6 +715,7 @@ def build(results: list[Result], policies: dict[str, Artifact], skipped: list[st
     lines += section_robots(results, prov)
     lines += section_experiments(results, prov)
     lines += section_joint_velocities(results, out, prov, vel_limit)
+    lines += section_cost(ArtifactStore(root), prov)
     lines += ["## Provenance", "", "Artifacts behind each number:", "", *prov.lines(), ""]
     if skipped:
         lines += ["Unreadable results artifacts (left out; rerun `decoup eval`): " + ", ".join(skipped) + ".", ""]

@@ -28,6 +28,7 @@ from rich.console import Console
 from decoup import config
 from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
 from decoup.checkpoint import Checkpointer
+from decoup.cost import Cost
 from decoup.errors import UserError
 from decoup.il import policy as il_policy
 from decoup.il.models import OBSERVATION, observe, to_base_action
@@ -120,7 +121,8 @@ def work_dir(cfg, dataset_id: str) -> Path:
 class Trainer:
     """One BC or BCQ run: network, optimizers, step count, loss log; saves and restores itself."""
 
-    def __init__(self, cfg, data: dict, work: Path):
+    def __init__(self, cfg, data: dict, work: Path, cost: Cost):
+        self.cost = cost
         data = egocentric(data)  # rewrites the caller's clouds in place (see there)
         self.cfg, self.data = cfg, data
         self.device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if cfg.device == "auto"
@@ -146,7 +148,7 @@ class Trainer:
         self.ckpt.save(self.step, dict(model=self.model.state_dict(),
                                        optim={k: o.state_dict() for k, o in self.optims.items()},
                                        step=self.step, rows=list(self.rows), acc=dict(self.acc), wall_s=self.wall_s,
-                                       rng=torch.get_rng_state(),
+                                       cost=self.cost.state(), rng=torch.get_rng_state(),
                                        cuda_rng=torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None))
 
     def restore(self) -> Path:
@@ -156,6 +158,7 @@ class Trainer:
             o.load_state_dict(state["optim"][k])
         self.step, self.rows, self.acc = state["step"], state["rows"], state["acc"]
         self.wall_s = state["wall_s"]
+        self.cost.carry(state.get("cost"))
         torch.set_rng_state(state["rng"])
         if state["cuda_rng"] is not None:
             torch.cuda.set_rng_state_all(state["cuda_rng"])
@@ -187,13 +190,14 @@ class Trainer:
     def train(self) -> None:
         il = self.cfg.il
         self.model.train()
-        with progress("steps") as bar:
+        with progress("steps") as bar, self.cost.phase("train", unit="updates") as phase:
             task = bar.add_task(f"train-il {il.algo}", total=il.steps, completed=self.step, status="")
             last = time.perf_counter()
             while self.step < il.steps:
                 raise_if_stopped()
                 losses = self.model.update(self.batch(), self.optims)
                 self.step += 1
+                phase.count += 1
                 now = time.perf_counter()
                 self.wall_s, last = self.wall_s + now - last, now
                 for k, v in losses.items():
@@ -230,6 +234,7 @@ class Trainer:
             w.extra.update(algo=cfg.il.algo, state_layout=ROBOT_LAYOUT.version, points=N_POINTS,
                            observation=OBSERVATION, reward_mode=cfg.sim.reward_mode,
                            run_key=run_key(cfg, self.data["dataset"]), trained_on=self.data["trained_on"])
+            w.cost = self.cost
         return w.run_id
 
 
@@ -250,14 +255,17 @@ def run(cfg) -> int:
     console = Console(stderr=True)
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
-    data = load_demos(store, cfg.il.dataset) | {"trained_on": trained_on}
+    cost = Cost()
+    with cost.phase("load", unit="frames") as phase:
+        data = load_demos(store, cfg.il.dataset) | {"trained_on": trained_on}
+        phase.count += len(data["action"])
     work = work_dir(cfg, data["dataset"])
     with claim(work, "train-il"):
-        return _train(cfg, store, data, work, console)
+        return _train(cfg, store, data, work, console, cost)
 
 
-def _train(cfg, store, data, work, console) -> int:
-    trainer = Trainer(cfg, data, work)
+def _train(cfg, store, data, work, console, cost) -> int:
+    trainer = Trainer(cfg, data, work, cost)
     if cfg.resume and trainer.ckpt.latest() is not None:
         path = trainer.restore()
         console.print(f"resumed from {path.name}: {trainer.step} steps")

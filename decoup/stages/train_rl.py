@@ -25,6 +25,7 @@ from rich.console import Console
 from decoup import config, seeds
 from decoup.artifacts import ArtifactStore
 from decoup.checkpoint import Checkpointer
+from decoup.cost import Cost
 from decoup.processes import claim, raise_if_stopped
 from decoup.progress import progress
 from decoup.rl import demos, monitor, sac
@@ -110,6 +111,7 @@ class Trainer:
         self.recent_success: list[bool] = []
         self.recent_return: list[float] = []
         self.tb = _tensorboard(work / "tensorboard")
+        self.cost = Cost()
 
     # ---- state ----------------------------------------------------------------------------------
     def save(self) -> None:
@@ -119,7 +121,8 @@ class Trainer:
             folders["demos"] = save(self.demos)
         self.ckpt.save(self.counters["env_steps"], dict(
             loss=self.loss.state_dict(), optim={k: o.state_dict() for k, o in self.optims.items()},
-            counters=dict(self.counters), rows=list(self.rows), rng=_rng_state(), key=run_key(self.cfg)), folders)
+            counters=dict(self.counters), rows=list(self.rows), rng=_rng_state(), key=run_key(self.cfg),
+            cost=self.cost.state()), folders)
 
     def restore(self) -> Path:
         state, path = self.ckpt.load()
@@ -127,6 +130,7 @@ class Trainer:
         for k, o in self.optims.items():
             o.load_state_dict(state["optim"][k])
         self.counters, self.rows = state["counters"], state["rows"]
+        self.cost.carry(state.get("cost"))
         _set_rng_state(state["rng"])
         if (path / "buffer").exists():
             sac.load_buffer(self.buffer, path / "buffer")
@@ -140,7 +144,7 @@ class Trainer:
         cfg, n = self.cfg, self.cfg.rl.demo_episodes
         # The demonstrations see the handle noise training sees; the evaluations after them the true state.
         with progress("episodes") as bar, torch_threads(SIM_THREADS), \
-                self.eval_env.noisy_handles(sac.handle_noise(cfg)):
+                self.eval_env.noisy_handles(sac.handle_noise(cfg)), self.cost.phase("demos", "env steps") as phase:
             if cfg.rl.agent == "floating_gripper":
                 label, record = "oracle demos", demos.record
             else:  # SAC-robot: the same oracle, performed by the robot through the whole-body QP
@@ -148,6 +152,7 @@ class Trainer:
             task = bar.add_task(label, total=n, status="")
             data = record(self.eval_env, episodes=n, seed=seeds.demonstrations(cfg.seed),
                           max_steps=cfg.sim.max_episode_steps, on_episode=lambda: bar.advance(task))
+            phase.count += data.numel()
         self.demos = sac.make_demo_buffer(data.numel())
         self.demos.extend(data)
         self.counters["env_steps"] += data.numel()
@@ -191,7 +196,8 @@ class Trainer:
                               loss_qvalue=float(out["loss_qvalue"].detach()))
 
     def evaluate(self, rates: dict) -> None:
-        with torch_threads(SIM_THREADS):
+        with torch_threads(SIM_THREADS), self.cost.phase("evaluate", "episodes") as phase:
+            phase.count += self.cfg.rl.eval_episodes
             eps = monitor.run_episodes(self.eval_env, self.actor, self.cfg.rl.eval_episodes,
                                         seed=seeds.monitoring(self.cfg.seed), max_steps=self.cfg.sim.max_episode_steps)
         ev = monitor.summarize(eps)
@@ -226,7 +232,7 @@ class Trainer:
             with progress("steps") as bar:
                 task = bar.add_task("train-rl", total=cfg.rl.total_steps, completed=c["env_steps"], status="")
                 torch.set_num_threads(SIM_THREADS)  # the collector simulates; updates below use the learner's threads
-                for data in collector:
+                for data in self.timed(collector):
                     raise_if_stopped()
                     torch.set_num_threads(LEARNER_THREADS)
                     self.track_episodes(data, ep_ret)
@@ -234,7 +240,10 @@ class Trainer:
                     self.buffer.extend(flat.cpu())
                     prev = c["env_steps"]
                     c["env_steps"] += flat.numel()
-                    self.update(updates_due(cfg, c["env_steps"], c.get("demo_steps", 0)) - c["updates"])
+                    with self.cost.phase("update", "updates") as phase:
+                        n = updates_due(cfg, c["env_steps"], c.get("demo_steps", 0)) - c["updates"]
+                        self.update(n)
+                        phase.count += n
                     collector.update_policy_weights_()
                     elapsed = time.time() - t0
                     c["wall_s"] = wall0 + elapsed
@@ -243,7 +252,9 @@ class Trainer:
                         self.evaluate(dict(env_steps_per_s=round((c["env_steps"] - steps0) / max(elapsed, 1e-6), 1),
                                            updates_per_s=round((c["updates"] - updates0) / max(elapsed, 1e-6), 1)))
                     if crossed(prev, c["env_steps"], cfg.rl.checkpoint_every) or finished:
-                        self.save()
+                        with self.cost.phase("checkpoint", "checkpoints") as phase:
+                            self.save()
+                            phase.count += 1
                     status = f"upd {c['updates']}" + (f" | eval success {self.rows[-1]['eval_success']:.2f}"
                                                       if self.rows else "")
                     bar.update(task, completed=c["env_steps"], status=status)
@@ -253,6 +264,18 @@ class Trainer:
         finally:
             torch.set_num_threads(LEARNER_THREADS)
             collector.shutdown()  # also on errors: parallel env workers must not outlive the run
+
+    def timed(self, collector):
+        """The collector's batches, the time spent making each one counted as the phase 'collect'."""
+        it = iter(collector)
+        while True:
+            with self.cost.phase("collect", "env steps") as phase:
+                data = next(it, None)
+                if data is not None:
+                    phase.count += data.numel()
+            if data is None:
+                return
+            yield data
 
     def publish(self, store: ArtifactStore, layout) -> str:
         cfg, c = self.cfg, self.counters
@@ -275,6 +298,7 @@ class Trainer:
                              eval_length=final.get("eval_length"))
             w.extra.update(state_layout=layout.version, agent=cfg.rl.agent, run_key=run_key(cfg),
                            trained_on=[s.id for s in self.specs])
+            w.cost = self.cost
         return w.run_id
 
 

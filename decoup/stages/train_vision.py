@@ -23,6 +23,7 @@ from rich.console import Console
 
 from decoup import config
 from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
+from decoup.cost import Cost
 from decoup.processes import raise_if_stopped
 from decoup.progress import progress
 from decoup.sim import catalog
@@ -205,7 +206,10 @@ def run(cfg) -> int:
     trained_on = check(cfg)
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
-    data = load_frames(store, cfg.vision.dataset)
+    cost = Cost()
+    with cost.phase("load", unit="frames") as phase:
+        data = load_frames(store, cfg.vision.dataset)
+        phase.count += len(data["pts"])
     x, episodes = data["pts"], data["episode"]
     eps = torch.unique(episodes)
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -214,7 +218,9 @@ def run(cfg) -> int:
     is_val = torch.isin(episodes, val_eps)
     tr_idx, va_idx = (~is_val).nonzero()[:, 0], is_val.nonzero()[:, 0]
     if cfg.vision.heldout_dataset:
-        held = load_frames(store, cfg.vision.heldout_dataset)
+        with cost.phase("load", unit="frames") as phase:
+            held = load_frames(store, cfg.vision.heldout_dataset)
+            phase.count += len(held["pts"])
         hx, hy, held_name = held["pts"], held["dynamic"], f"held-out dataset {held['dataset']}"
     else:
         hx, hy, held_name = x[va_idx].clone(), data["dynamic"][va_idx], "validation episodes"
@@ -224,17 +230,20 @@ def run(cfg) -> int:
                for f, sl in field_slices(fields).items()}
     plan = groups(cfg.vision)
     ensembles, curves = {}, []
-    with progress("epochs") as bar:
+    with progress("epochs") as bar, cost.phase("train", unit="epochs") as phase:
         task = bar.add_task("train-vision", total=len(plan) * cfg.vision.members * cfg.vision.epochs, status="")
         for i, (name, fields, crop) in enumerate(plan):
             y = torch.cat([targets[f] for f in fields], 1)
             ensembles[name], c = train_ensemble(cfg, nearest(x, crop), anchors, y, fields, crop, tr_idx, va_idx,
                                                 name, 500 * i, bar, task)
             curves += c
+            phase.count += len(c)  # member-epochs run (patience ends some early)
     axis = open_axis(data["static"][tr_idx], data["dynamic"][tr_idx])
     metrics = dict(frames=len(x), train_frames=len(tr_idx), held_out=held_name, held_out_frames=len(hx))
     if len(hx):
-        metrics |= held_out_metrics(ensembles, hx, hy)
+        with cost.phase("held-out errors", unit="frames") as phase:
+            metrics |= held_out_metrics(ensembles, hx, hy)
+            phase.count += len(hx)
     parents = {DATASET: data["dataset"]}
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
         for name, ens in ensembles.items():
@@ -248,6 +257,7 @@ def run(cfg) -> int:
         w.extra.update(state_layout=LAYOUT.version, static_fields=list(STATIC), dynamic_fields=list(DYNAMIC),
                        ensembles={name: list(ens.fields) for name, ens in ensembles.items()}, open_axis=axis,
                        trained_on=trained_on)
+        w.cost = cost
     e = metrics.get("ensemble", {})
     Console().print(f"vision: {store.root / KIND / w.run_id}  (held-out: {held_name}, handle position error "
                     f"median {e.get('handle_pos_err_cm_median', float('nan')):.2f} cm, opening "
