@@ -31,6 +31,7 @@ from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.building.ground import build_ground
+from mani_skill.utils.geometry.rotation_conversions import quaternion_to_matrix
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Articulation, Link, Pose
 from mani_skill.utils.structs.types import SimConfig
@@ -258,6 +259,17 @@ class DecoupDrawerEnv(BaseEnv):
         """World direction [b, 3] in which the target drawer opens."""
         return self.target_link.joint.get_global_pose().to_transformation_matrix()[:, :3, 0]
 
+    def _frames(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """(position [b, 3], rotation [b, 3, 3]) of the frames the task reads every step: the target link, its
+        joint, the agent's hand link and both fingers. Each pose is read once and all rotations come from one
+        batched conversion (per pose, this was most of the observation's cost); the values are those of
+        `Pose.to_transformation_matrix`, element for element."""
+        link = self.target_link.pose
+        poses = dict(link=link, joint=link * self._joint_in_link, hand=self.agent.hand.pose,
+                     finger1=self.agent.finger1_link.pose, finger2=self.agent.finger2_link.pose)
+        R = quaternion_to_matrix(torch.cat([p.q for p in poses.values()])).split(link.q.shape[0])
+        return {k: (p.p, r) for (k, p), r in zip(poses.items(), R)}
+
     def hand_pose(self) -> tuple[torch.Tensor, torch.Tensor]:
         m = self.agent.hand_matrix()
         return m[:, :3, 3], m[:, :3, :3]
@@ -266,11 +278,16 @@ class DecoupDrawerEnv(BaseEnv):
         opening = self.target_link.joint.qpos.reshape(-1) - self.q_lower  # m, 0 = closed
         qvel = self.target_link.joint.qvel.reshape(-1)
         open_enough = opening >= self.travel * self.open_extent
-        static = (self.target_link.linear_velocity.norm(dim=1) <= 0.1) & (
-            self.target_link.angular_velocity.norm(dim=1) <= 1.0)
+        link_speed = self.target_link.linear_velocity.norm(dim=1)
+        link_turn = self.target_link.angular_velocity.norm(dim=1)
+        static = (link_speed <= 0.1) & (link_turn <= 1.0)
         # Finger points in the handle's grasp-box frame. Poses computed here are reused by obs and reward.
-        handle_p, handle_R = self.handle_pose()
-        pts = self.agent.finger_points()  # [b, 2, 10, 3]
+        frames = self._frames()
+        link_p, handle_R = frames["link"]
+        handle_p = link_p + (handle_R @ self.grasp_center[..., None])[..., 0]
+        pads = self.agent.pad_points_local.to(self.device)  # [2, n, 3] along each finger's pad, its link's frame
+        pts = torch.stack([pads[k] @ R.transpose(1, 2) + p[:, None]
+                           for k, (p, R) in enumerate((frames["finger1"], frames["finger2"]))], dim=1)
         local = torch.einsum("bji,bfnj->bfni", handle_R, pts - handle_p[:, None, None, :])
         b = local.shape[0]
         outside = (-box_signed_distance(local.reshape(b, 20, 3), self.grasp_half)).clamp(min=0).reshape(b, 2, 10)
@@ -282,13 +299,14 @@ class DecoupDrawerEnv(BaseEnv):
         return dict(success=open_enough & static, open_enough=open_enough, static=static, opening=opening, qvel=qvel,
                     opening_frac=opening / self.travel, dist_ee_to_handle=dist_ee_to_handle,
                     dist_ee_mid_to_handle=dist_ee_mid_to_handle, ee_close_to_handle=close, stage=stage,
-                    handle_pos=handle_p, handle_rot=handle_R)
+                    handle_pos=handle_p, handle_rot=handle_R, joint_axis=frames["joint"][1][:, :, 0],
+                    hand_link_rot=frames["hand"][1], link_speed=link_speed, link_turn=link_turn)
 
     # ---- observations -------------------------------------------------------------------------------
     def state_parts(self, info: dict | None = None) -> dict[str, torch.Tensor]:
-        handle_p = info["handle_pos"] if info is not None else self.handle_pose()[0]
-        axis = self.joint_axis()
-        qpos = self.target_link.joint.qpos.reshape(-1, 1) - self.q_lower[:, None]
+        info = info if info is not None else self.evaluate()
+        handle_p, axis = info["handle_pos"], info["joint_axis"]
+        qpos = info["opening"][:, None]
         to_open = (self.travel[:, None] - qpos) * axis
         link = self.target_link.pose.raw_pose
         hq = link[:, 3:]
@@ -327,6 +345,8 @@ class DecoupDrawerEnv(BaseEnv):
             robot=torch.tensor(sorted({int(i) for link in self.agent.robot.links for i in link.per_scene_id}),
                                device=dev),
             ground=torch.tensor([int(i) for i in self.ground.per_scene_id], device=dev))
+        # The target joint's frame in its drawer link's: fixed, since a prismatic joint does not turn its link.
+        self._joint_in_link = self.target_link.joint.pose_in_child
 
     def _get_obs_agent(self):
         return dict()
@@ -336,8 +356,7 @@ class DecoupDrawerEnv(BaseEnv):
 
     # ---- reward -------------------------------------------------------------------------------------
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
-        hand_R = self.agent.hand.pose.to_transformation_matrix()[:, :3, :3]
-        handle_R = info["handle_rot"]
+        hand_R, handle_R = info["hand_link_rot"], info["handle_rot"]
         targets = handle_R[:, None] @ self.grasp_rot  # [b, 2, 3, 3]
         angle = torch.minimum(_rot_angle(hand_R, targets[:, 0]), _rot_angle(hand_R, targets[:, 1]))
         gripper_angle_err = angle / torch.pi / torch.pi  # ManiSkill1: angle_distance() / pi, itself angle / pi
@@ -347,8 +366,7 @@ class DecoupDrawerEnv(BaseEnv):
                   + _nc(info["dist_ee_mid_to_handle"], -0.01, 4e-3) - 1.0 - (DIST_COEF + VEL_COEF))
         vel_reward = _nc(info["qvel"], -0.1, 0.5) * VEL_COEF
         dist_reward = _nc(info["opening"], 0.0, self.travel * self.open_extent) * DIST_COEF
-        link_vel_pen = -(self.target_link.linear_velocity.norm(dim=1)
-                         + 0.5 * self.target_link.angular_velocity.norm(dim=1))
+        link_vel_pen = -(info["link_speed"] + 0.5 * info["link_turn"])
         reward = reward + torch.where(close, dist_reward + torch.where(open_enough, link_vel_pen, vel_reward), 0.0)
         stage_reward = (-(5.0 + VEL_COEF + DIST_COEF) + 0.5 * close + (VEL_COEF + 2.0) * (close & open_enough)
                         + 1.0 * (close & open_enough & static))

@@ -37,16 +37,6 @@ HAND_REST_IN_BASE = (0.5, -0.3, 0.7)
 FINGER_PAD_POINTS = np.stack([np.zeros(10), np.zeros(10), np.linspace(0.036, 0.054, 10)], axis=1)
 
 
-def finger_pad_points(links, device) -> torch.Tensor:
-    """[b, 2, 10, 3] world positions of the pad sample points of two finger links (both agents' fingers)."""
-    pts = torch.as_tensor(FINGER_PAD_POINTS, dtype=torch.float32, device=device)
-    out = []
-    for link in links:
-        m = link.pose.to_transformation_matrix()  # [b, 4, 4]
-        out.append(pts @ m[:, :3, :3].transpose(1, 2) + m[:, None, :3, 3])
-    return torch.stack(out, dim=1)
-
-
 def finger_state(links) -> dict[str, torch.Tensor]:
     """finger_pos and finger_vel slices of the state layouts: both fingers' world positions and velocities."""
     return dict(finger_pos=torch.cat([link.pose.p for link in links], 1),
@@ -80,14 +70,12 @@ class DecoupFloatingGripper(FloatingPandaGripper):
     def _after_init(self):
         super()._after_init()
         self.hand = self.robot.links_map["panda_hand"]
+        # [2, 10, 3] points along both finger pads, each in its finger link's frame (the task's grasp test)
+        self.pad_points_local = torch.as_tensor(np.stack([FINGER_PAD_POINTS] * 2), dtype=torch.float32)
 
     def hand_matrix(self) -> torch.Tensor:
         """[b, 4, 4] world pose of the hand (panda_hand)."""
         return self.hand.pose.to_transformation_matrix()
-
-    def finger_points(self) -> torch.Tensor:
-        """[b, 2, 10, 3] world positions of points on both finger pads' inner surfaces."""
-        return finger_pad_points((self.finger1_link, self.finger2_link), self.device)
 
     def state_parts(self) -> dict[str, torch.Tensor]:
         """s_ee of the state layout: virtual joints, finger world positions and velocities."""

@@ -50,7 +50,8 @@ class DecoupRobot(BaseAgent):
         self.qp_index = torch.tensor([names.index(j) for j in m.qp_joints])
         self.finger_index = torch.tensor([names.index(j) for j in m.finger_joints])
         self._offset = torch.as_tensor(m.hand_offset_matrix, dtype=torch.float32)
-        self._pads = torch.as_tensor(m.pad_points(), dtype=torch.float32)
+        # [2, N, 3] points along both finger pads, each in its finger link's frame (the task's grasp test)
+        self.pad_points_local = torch.as_tensor(m.pad_points(), dtype=torch.float32)
         # The joints' physical velocity limits (PhysX maxJointVelocity, default 100): like a real arm's, they hold
         # even when a contact (grasping, pulling) kicks a joint past its drive's target.
         limits = dict(zip(m.base_joints, self.base_vel_limit)) | {j: self.arm_vel_limit for j in m.arm_joints}
@@ -73,15 +74,6 @@ class DecoupRobot(BaseAgent):
         arm = (R @ (self.hand.cmass_local_pose.p - self._offset[:3, 3].to(self.device))[..., None])[..., 0]
         return self.hand.linear_velocity - torch.cross(self.hand.angular_velocity, arm, dim=1), \
             self.hand.angular_velocity
-
-    def finger_points(self) -> torch.Tensor:
-        """[b, 2, N, 3] world positions of points along both finger pads."""
-        pads = self._pads.to(self.device)
-        out = []
-        for k, link in enumerate((self.finger1_link, self.finger2_link)):
-            m = link.pose.to_transformation_matrix()
-            out.append(pads[k] @ m[:, :3, :3].transpose(1, 2) + m[:, None, :3, 3])
-        return torch.stack(out, dim=1)
 
     def state_parts(self) -> dict[str, torch.Tensor]:
         return dict(robot_qpos=self.robot.get_qpos(), robot_qvel=self.robot.get_qvel(),
