@@ -26,7 +26,8 @@ from decoup import config
 
 
 def sac_workload(cfg):
-    from benchmarks.train_rl import fill
+    from train_rl import fill  # benchmarks/train_rl.py, beside this script
+
     from decoup.sim import catalog
     from decoup.stages.train_rl import Trainer
 
@@ -53,7 +54,8 @@ def vision_workload(cfg):
 
 
 def il_workload(cfg):
-    from benchmarks.il_update import batch
+    from il_update import batch  # benchmarks/il_update.py
+
     from decoup.il import policy as il_policy
 
     model = il_policy.build(il_policy.spec(cfg.il))

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from rich.console import Console
 
-from decoup import config
+from decoup import config, threads
 from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
 from decoup.checkpoint import Checkpointer
 from decoup.cost import Cost
@@ -252,6 +252,7 @@ def check(cfg) -> list[str]:
 
 def run(cfg) -> int:
     trained_on = check(cfg)
+    threads.for_learning()
     console = Console(stderr=True)
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))

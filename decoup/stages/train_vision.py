@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from rich.console import Console
 
-from decoup import config
+from decoup import config, threads
 from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
 from decoup.cost import Cost
 from decoup.processes import raise_if_stopped
@@ -204,6 +204,7 @@ def run(cfg) -> int:
     from decoup.viz.plots import loss_curves
 
     trained_on = check(cfg)
+    threads.for_learning()
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
     cost = Cost()
