@@ -260,15 +260,21 @@ class DecoupDrawerEnv(BaseEnv):
         return self.target_link.joint.get_global_pose().to_transformation_matrix()[:, :3, 0]
 
     def _frames(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """(position [b, 3], rotation [b, 3, 3]) of the frames the task reads every step: the target link, its
-        joint, the agent's hand link and both fingers. Each pose is read once and all rotations come from one
-        batched conversion (per pose, this was most of the observation's cost); the values are those of
-        `Pose.to_transformation_matrix`, element for element."""
+        """(position [b, 3], rotation [b, 3, 3]) of the frames the task reads every step: the target link, the
+        agent's hand link and both fingers; and under "axis" the world direction the target drawer opens in. Each
+        pose is read once and all rotations come from one batched conversion (per pose, this was most of the
+        observation's cost); the values are those of `Pose.to_transformation_matrix`, element for element."""
         link = self.target_link.pose
-        poses = dict(link=link, joint=link * self._joint_in_link, hand=self.agent.hand.pose,
-                     finger1=self.agent.finger1_link.pose, finger2=self.agent.finger2_link.pose)
-        R = quaternion_to_matrix(torch.cat([p.q for p in poses.values()])).split(link.q.shape[0])
-        return {k: (p.p, r) for (k, p), r in zip(poses.items(), R)}
+        poses = dict(link=link, hand=self.agent.hand.pose, finger1=self.agent.finger1_link.pose,
+                     finger2=self.agent.finger2_link.pose)
+        # Where the joint's frame is the link's turned by nothing (procedural cabinets), the product of the two
+        # poses has the link's rotation exactly, and is skipped.
+        if self._joint_in_link is not None:
+            poses["joint"] = link * self._joint_in_link
+        R = dict(zip(poses, quaternion_to_matrix(torch.cat([p.q for p in poses.values()])).split(link.q.shape[0])))
+        out = {k: (p.p, R[k]) for k, p in poses.items()}
+        out["axis"] = R.get("joint", R["link"])[:, :, 0]
+        return out
 
     def hand_pose(self) -> tuple[torch.Tensor, torch.Tensor]:
         m = self.agent.hand_matrix()
@@ -299,7 +305,7 @@ class DecoupDrawerEnv(BaseEnv):
         return dict(success=open_enough & static, open_enough=open_enough, static=static, opening=opening, qvel=qvel,
                     opening_frac=opening / self.travel, dist_ee_to_handle=dist_ee_to_handle,
                     dist_ee_mid_to_handle=dist_ee_mid_to_handle, ee_close_to_handle=close, stage=stage,
-                    handle_pos=handle_p, handle_rot=handle_R, joint_axis=frames["joint"][1][:, :, 0],
+                    handle_pos=handle_p, handle_rot=handle_R, joint_axis=frames["axis"],
                     hand_link_rot=frames["hand"][1], link_speed=link_speed, link_turn=link_turn)
 
     # ---- observations -------------------------------------------------------------------------------
@@ -346,7 +352,9 @@ class DecoupDrawerEnv(BaseEnv):
                                device=dev),
             ground=torch.tensor([int(i) for i in self.ground.per_scene_id], device=dev))
         # The target joint's frame in its drawer link's: fixed, since a prismatic joint does not turn its link.
-        self._joint_in_link = self.target_link.joint.pose_in_child
+        pic = self.target_link.joint.pose_in_child
+        unturned = bool((pic.q == torch.tensor([1.0, 0.0, 0.0, 0.0], device=pic.q.device)).all())
+        self._joint_in_link = None if unturned else pic
 
     def _get_obs_agent(self):
         return dict()
