@@ -325,3 +325,39 @@ def test_an_evaluation_with_other_controller_weights_is_an_experiment(store):
     _, text = _run(s)
     assert "controller.omega1=2.0" in _section(text, "Settings off their defaults")
     assert "| robot-s | quick | 0.60 [0.31, 0.83] | 0.50 [0.24, 0.76] |" in _section(text, "Table I")  # unchanged
+
+
+def _cost(wall, phase, unit, count):
+    from decoup.cost import Cost
+
+    c = Cost()
+    c.carry(dict(wall_s=wall, cpu_s=wall, invocations=0,
+                 phases={phase: dict(unit=unit, wall_s=wall, cpu_s=wall, count=count)}))
+    return c
+
+
+def test_where_the_time_went_lists_each_artifact_behind_the_report_with_its_cost(tmp_path):
+    s = ArtifactStore(tmp_path)
+    cfg = json.loads(json.dumps(BASE))
+    with s.write("policy", schema_version=1, config=cfg) as w:
+        (w.dir / "metrics.csv").write_text("env_steps,eval_success,eval_return\n1000,0.5,-40\n")
+        w.extra.update(agent="floating_gripper")
+        w.cost = _cost(1800.0, "update", "updates", 36000)
+    skill = w.run_id
+    _results(s, "ee-s", "train", [0.5], [100], skill=skill)  # made before stages recorded their cost
+    art, text = _run(s)
+    cost = _section(text, "Where the time went")
+    assert f"| train-rl | `{skill}` | 30.0 min | 100.0% | 1.00 | update: 20.0 updates/s | update 100% |" in cost
+    assert "| train-rl | 30.0 min | 100.0% |" in cost
+    _results(s, "ee-s", "test", [0.5], [100], skill=skill)
+    with s.write("results", schema_version=1, config=cfg, parents={"policy": skill}) as w:
+        (w.dir / "x").write_text("x")
+        w.cost = _cost(600.0, "episodes", "env steps", 6000)
+    lineage = report._lineage(s, [w.run_id])
+    assert [a.id for a in lineage] == [skill, w.run_id]  # the results artifact and the skill it evaluated
+
+
+def test_a_report_on_artifacts_without_costs_says_so(store):
+    s, _ = store
+    _, text = _run(s)
+    assert "No artifact behind this report records its cost" in _section(text, "Where the time went")
