@@ -235,8 +235,9 @@ class RobotTracker:
         """Roll the skill k steps in the floating world; can the fixed-base arm reach the pose it ends at?"""
         saved, dstate = self.fe.get_state_dict(), self.driver.get_state()
         obs = self._float_obs()
-        for _ in range(self.k):
-            obs, *_ = self.fe.step(self.driver.act(self.fe, obs))
+        with self.fe.rewardless():
+            for _ in range(self.k):
+                obs, *_ = self.fe.step(self.driver.act(self.fe, obs))
         p, R = self.fe.hand_pose()
         self.fe.set_state_dict(saved)
         self.driver.set_state(dstate)

@@ -22,6 +22,7 @@ exact box distances instead of sampled mesh points. `normalized_dense` maps it a
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -31,7 +32,7 @@ from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.building.ground import build_ground
-from mani_skill.utils.geometry.rotation_conversions import quaternion_to_matrix
+from mani_skill.utils.geometry.rotation_conversions import quaternion_multiply, quaternion_to_matrix
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Articulation, Link, Pose
 from mani_skill.utils.structs.types import SimConfig
@@ -267,13 +268,11 @@ class DecoupDrawerEnv(BaseEnv):
         link = self.target_link.pose
         poses = dict(link=link, hand=self.agent.hand.pose, finger1=self.agent.finger1_link.pose,
                      finger2=self.agent.finger2_link.pose)
-        # Where the joint's frame is the link's turned by nothing (procedural cabinets), the product of the two
-        # poses has the link's rotation exactly, and is skipped.
-        if self._joint_in_link is not None:
-            poses["joint"] = link * self._joint_in_link
-        R = dict(zip(poses, quaternion_to_matrix(torch.cat([p.q for p in poses.values()])).split(link.q.shape[0])))
-        out = {k: (p.p, R[k]) for k, p in poses.items()}
-        out["axis"] = R.get("joint", R["link"])[:, :, 0]
+        # The joint's rotation as `Pose.__mul__` computes it (the position, which is not needed, costs more).
+        joint_q = quaternion_multiply(link.q, self._joint_in_link_q)
+        R = quaternion_to_matrix(torch.cat([*(p.q for p in poses.values()), joint_q])).split(link.q.shape[0])
+        out = {k: (p.p, r) for (k, p), r in zip(poses.items(), R)}
+        out["axis"] = R[-1][:, :, 0]
         return out
 
     def hand_pose(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -352,9 +351,7 @@ class DecoupDrawerEnv(BaseEnv):
                                device=dev),
             ground=torch.tensor([int(i) for i in self.ground.per_scene_id], device=dev))
         # The target joint's frame in its drawer link's: fixed, since a prismatic joint does not turn its link.
-        pic = self.target_link.joint.pose_in_child
-        unturned = bool((pic.q == torch.tensor([1.0, 0.0, 0.0, 0.0], device=pic.q.device)).all())
-        self._joint_in_link = None if unturned else pic
+        self._joint_in_link_q = self.target_link.joint.pose_in_child.q
 
     def _get_obs_agent(self):
         return dict()
@@ -379,6 +376,15 @@ class DecoupDrawerEnv(BaseEnv):
         stage_reward = (-(5.0 + VEL_COEF + DIST_COEF) + 0.5 * close + (VEL_COEF + 2.0) * (close & open_enough)
                         + 1.0 * (close & open_enough & static))
         return reward + stage_reward
+
+    @contextlib.contextmanager
+    def rewardless(self):
+        """Steps inside compute no reward (they return zeros): a look-ahead that only asks where the hand goes."""
+        mode, self._reward_mode = self._reward_mode, "none"
+        try:
+            yield
+        finally:
+            self._reward_mode = mode
 
     def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
         return (self.compute_dense_reward(obs, action, info) - DENSE_MIN) / (DENSE_MAX - DENSE_MIN)
