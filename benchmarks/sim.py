@@ -1,10 +1,12 @@
 """Env steps/s of DecoupDrawer-v1 on this machine, for {floating_gripper, mobile_panda} x {state, pointcloud},
-plus physics alone (obs_mode=none, no reward) and state with a rendered frame every step.
+plus physics alone (obs_mode=none, no reward), state with a rendered frame every step, and the robot following
+the scripted oracle through the whole-body controller (two worlds, the k-step look-ahead, the QP: the step of
+robot-s, and with the body cameras the step of collect and robot-v).
 
-    .venv/bin/python benchmarks/sim.py [--steps 400] [--camera 64] [key=value ...]
+    .venv/bin/python benchmarks/sim.py [--steps 400] [--camera 64] [--episodes 3] [key=value ...]
 
 Prints a Markdown table (paste into BENCHMARKS.md with the command). Random actions; episodes reset when they
-end (resets included in the time, as in training).
+end (resets included in the time, as in training). The followed-oracle cases time whole episodes on val cabinets.
 """
 
 from __future__ import annotations
@@ -27,7 +29,28 @@ CASES = [
     ("mobile_panda", "none", "physics only (no obs, no reward)"),
     ("mobile_panda", "state", "state obs + dense reward"),
     ("mobile_panda", "pointcloud", "3 body cameras -> 1200 points"),
+    ("mobile_panda", "tracked", "following the oracle: two worlds, look-ahead, QP (robot-s)"),
+    ("mobile_panda", "tracked+pointcloud", "the same with the body cameras (collect, robot-v)"),
 ]
+
+
+def measure_tracked(overrides: list[str], mode: str, episodes: int) -> dict:
+    from decoup.rollout import Rollout
+    from decoup.sim import catalog
+
+    cfg = config.load([*overrides, "cabinets.split=val"])
+    specs = catalog.select(cfg.cabinets)
+    rollout = Rollout(cfg, specs, None, "robot", obs_mode="pointcloud" if "pointcloud" in mode else "state")
+    rollout.episode(100, dict(reconfigure=True, cabinet_index=0))  # warm-up
+    steps, t0 = 0, time.perf_counter()
+    for i in range(episodes):
+        res, _ = rollout.episode(101 + i, dict(reconfigure=True, cabinet_index=(i + 1) % len(specs)))
+        steps += int(res["length"])
+    dt = time.perf_counter() - t0
+    rollout.close()
+    return dict(agent="mobile_panda", mode=mode, steps=steps, seconds=round(dt, 2), steps_per_s=round(steps / dt, 1),
+                resets=episodes)
+
 
 
 def measure(cfg, agent: str, mode: str, steps: int) -> dict:
@@ -58,14 +81,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--camera", type=int, default=64, help="body camera width = height")
+    ap.add_argument("--episodes", type=int, default=3, help="timed episodes of each followed-oracle case")
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
-    cfg = config.load([f"robot.camera.width={args.camera}", f"robot.camera.height={args.camera}", *args.overrides])
+    overrides = [f"robot.camera.width={args.camera}", f"robot.camera.height={args.camera}", *args.overrides]
+    cfg = config.load(overrides)
     rows = []
     for agent, mode, what in CASES:
         if agent == "floating_gripper" and mode == "pointcloud":
             continue
-        r = measure(cfg, agent, mode, args.steps if mode != "pointcloud" else max(args.steps // 8, 20))
+        if mode.startswith("tracked"):
+            r = measure_tracked(overrides, mode, args.episodes)
+        else:
+            r = measure(cfg, agent, mode, args.steps if mode != "pointcloud" else max(args.steps // 8, 20))
         r["what"] = what
         rows.append(r)
         print(json.dumps(r), flush=True)
