@@ -6,7 +6,8 @@ robot-s, and with the body cameras the step of collect and robot-v).
     .venv/bin/python benchmarks/sim.py [--steps 400] [--camera 64] [--episodes 3] [key=value ...]
 
 Prints a Markdown table (paste into BENCHMARKS.md with the command). Random actions; episodes reset when they
-end (resets included in the time, as in training). The followed-oracle cases time whole episodes on val cabinets.
+end, and only steps are timed (a reset rebuilds the scene). The followed-oracle cases time whole episodes on val
+cabinets, resets included.
 """
 
 from __future__ import annotations
@@ -62,16 +63,17 @@ def measure(cfg, agent: str, mode: str, steps: int) -> dict:
     env.action_space.seed(0)
     for _ in range(10):
         env.step(env.action_space.sample())
-    resets = 0
-    t0 = time.perf_counter()
+    resets, dt = 0, 0.0
     for _ in range(steps):
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        action = env.action_space.sample()
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = env.step(action)
         if render:
             env.render()
-        if bool(term.any() or trunc.any()):
+        dt += time.perf_counter() - t0
+        if bool(term.any() or trunc.any()):  # a reset rebuilds the scene (a new cabinet): not a step, not timed
             env.reset()
             resets += 1
-    dt = time.perf_counter() - t0
     env.close()
     return dict(agent=agent, mode=mode, steps=steps, seconds=round(dt, 2), steps_per_s=round(steps / dt, 1),
                 resets=resets)

@@ -92,6 +92,8 @@ def test_eval_ee_and_robot_with_the_oracle(tmp_path):
     assert [e["cabinet"] for e in eps] == test_ids[:2]  # cabinets of the split taken in turn
     m = robot.manifest["metrics"]
     assert m["success_rate"] == 1.0
+    episodes = robot.manifest["cost"]["phases"]["episodes"]
+    assert episodes["unit"] == "env steps" and episodes["count"] == sum(e["length"] for e in eps)
     for art in arts:  # the oracle's fingers close around every handle (and a success needs nothing less)
         assert art.manifest["metrics"]["grasp_rate"] == 1.0 and art.manifest["metrics"]["reach_cm"] < 1.0
     assert all(e["grasped"] and e["reach_cm"] < 1.0 for e in eps)

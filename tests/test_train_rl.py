@@ -39,6 +39,10 @@ def test_smoke_trains_and_writes_a_loadable_policy_whose_worlds_keep_its_drive(t
     m = art.manifest
     assert m["state_layout"] == LAYOUT.version and m["agent"] == "floating_gripper"
     assert m["metrics"]["env_steps"] == 300 and m["metrics"]["updates"] == 100
+    phases = m["cost"]["phases"]  # where the run's time went, with the work each phase did
+    assert phases["update"]["count"] == 100 and phases["collect"]["count"] >= 300 - 100  # random frames included
+    assert phases["evaluate"]["count"] > 0 and phases["checkpoint"]["count"] == 2
+    assert m["cost"]["wall_s"] >= sum(p["wall_s"] for p in phases.values()) - 0.05
     rows = list(csv.DictReader(open(art.file("metrics.csv"))))
     assert [int(r["env_steps"]) for r in rows] == [150, 300]
     pol = policy_mod.load(store, "latest", layout=LAYOUT.version)
@@ -99,7 +103,9 @@ def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):
     resumed = run_cli("train-rl", *args, "resume=true")
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "resumed from ckpt-" in resumed.stderr
-    m = ArtifactStore(tmp_path).resolve("policy").manifest["metrics"]
+    manifest = ArtifactStore(tmp_path).resolve("policy").manifest
+    assert manifest["cost"]["invocations"] == 2  # the killed run's cost, from its checkpoint, and the resumed one's
+    m = manifest["metrics"]
     assert 0 < m["demo_steps"] <= 200 and 600 <= m["env_steps"] < 600 + 50  # whole collector batches
     assert m["updates"] == updates_due(cfg, m["env_steps"], m["demo_steps"])
     rows = list(csv.DictReader(open(ArtifactStore(tmp_path).resolve("policy").file("metrics.csv"))))

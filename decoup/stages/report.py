@@ -24,6 +24,7 @@ from rich.table import Table
 from decoup import config
 from decoup.artifacts import DATASET, IL_POLICY, POLICY, PRODUCERS, REPORT, RESULTS, VISION, Artifact, ArtifactStore
 from decoup.errors import UserError
+from decoup.progress import rate_text
 from decoup.sim.catalog import CABINET_SETS, DEFAULT_SET
 from decoup.stats import mean_ci95, wilson
 from decoup.variants import IL_VARIANTS, TRACKED, TRUE_STATE_SKILL, VARIANTS, VISION_VARIANTS
@@ -682,7 +683,7 @@ def section_cost(store: ArtifactStore, prov: Provenance) -> list[str]:
         by_stage[a.kind] = by_stage.get(a.kind, 0.0) + c["wall_s"]
         phases = sorted(c["phases"].items(), key=lambda kv: -kv[1]["wall_s"])
         main = next(((n, p) for n, p in phases if "per_s" in p), None)
-        rate = f"{main[0]}: {main[1]['per_s']:.1f} {main[1]['unit']}/s" if main else "-"
+        rate = f"{main[0]}: {rate_text(main[1]['per_s'], main[1]['unit']).strip()}" if main else "-"
         split = ", ".join(f"{n} {p['share']:.0%}" for n, p in phases[:3])
         rows.append([PRODUCERS[a.kind].removeprefix("decoup "), f"`{a.id}`", _minutes(c["wall_s"]),
                      f"{c['wall_s'] / max(total, 1e-9):.1%}", f"{c['cpu_s'] / max(c['wall_s'], 1e-9):.2f}", rate,
