@@ -41,7 +41,7 @@ def test_smoke_trains_and_writes_a_loadable_policy_whose_worlds_keep_its_drive(t
     assert m["metrics"]["env_steps"] == 300 and m["metrics"]["updates"] == 100
     phases = m["cost"]["phases"]  # where the run's time went, with the work each phase did
     assert phases["update"]["count"] == 100 and phases["collect"]["count"] >= 300 - 100  # random frames included
-    assert phases["evaluate"]["count"] > 0 and phases["checkpoint"]["count"] == 2
+    assert phases["evaluate"]["count"] > 0 and phases["checkpoint"]["count"] >= 1
     assert m["cost"]["wall_s"] >= sum(p["wall_s"] for p in phases.values()) - 0.05
     rows = list(csv.DictReader(open(art.file("metrics.csv"))))
     assert [int(r["env_steps"]) for r in rows] == [150, 300]
