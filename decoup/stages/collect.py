@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import time
 from pathlib import Path
 
 from rich.console import Console
@@ -182,7 +181,6 @@ def _collect(cfg, store, work, console) -> int:
     todo = [i for i, p in enumerate(paths) if not p.exists()]
     if len(todo) < len(plan):
         console.print(f"resuming: {len(plan) - len(todo)} of {len(plan)} shards complete in {work}")
-    t0 = time.time()
     cost = Cost()
     budget = sum(len(plan[i]) for i in todo) * cfg.collect.max_steps
     with progress("frames") as bar, cost.phase("episodes", unit="frames") as phase:
@@ -194,7 +192,7 @@ def _collect(cfg, store, work, console) -> int:
         for n, (_, info) in enumerate(done):
             phase.count += info["frames"]
             bar.update(task, advance=0 if serial else info["frames"], status=f"shard {n + 1}/{len(todo)}")
-    return _publish(cfg, store, paths, plan, time.time() - t0, work, cost)
+    return _publish(cfg, store, paths, plan, work, cost)
 
 
 def _link_or_copy(src: Path, dst: Path) -> None:
@@ -204,7 +202,7 @@ def _link_or_copy(src: Path, dst: Path) -> None:
         shutil.copy2(src, dst)
 
 
-def _publish(cfg, store, paths, plan, wall, work, cost) -> int:
+def _publish(cfg, store, paths, plan, work, cost) -> int:
     from decoup.viz.mcap_io import shard_metadata
 
     shards, frames, successes = [], 0, 0
@@ -214,6 +212,7 @@ def _publish(cfg, store, paths, plan, wall, work, cost) -> int:
         shards.append(dict(file=path.name, episodes=eps, frames=n))
         frames += n
         successes += sum(m.get("success") == "True" for k, m in meta.items() if k.startswith("episode-"))
+    wall = cost.phases["episodes"].wall_s  # this invocation's collection, as the metrics always gave it
     parents = {}
     if cfg.collect.skill != "oracle":
         parents[POLICY] = store.resolve(POLICY, cfg.collect.skill, verify=False).id
