@@ -51,6 +51,9 @@ DAMPING_RANGE = (5.0, 20.0)
 START_NOISE_POS, START_NOISE_ROT = 0.02, 0.05
 # ManiSkill1's coefficients.
 VEL_COEF, DIST_COEF = 1.5, 0.5
+# ManiSkill1's stage bonus by stage (evaluate's "stage": 0 far, 1 at the handle, 2 also open enough, 3 also static):
+# -(5 + VEL_COEF + DIST_COEF), then + 0.5, + (VEL_COEF + 2), + 1; one lookup instead of a sum of masks per step.
+STAGE_REWARD = (-7.0, -6.5, -3.0, -2.0)
 DENSE_MAX = -3.5  # best possible: stage -2 (static after success), terms -1.5
 DENSE_MIN = -17.5  # nominal worst: far away (>= 1.5 m), wrong orientation, nothing between the fingers
 
@@ -61,8 +64,8 @@ def _nc(x: torch.Tensor, lo: float, hi) -> torch.Tensor:
 
 
 def _rot_angle(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
-    """Rotation angle (rad, [0, pi]) between batched rotation matrices."""
-    tr = torch.einsum("bij,bij->b", Ra, Rb)  # trace(Ra^T Rb)
+    """Rotation angle (rad, [0, pi]) between batched rotation matrices [..., 3, 3] (broadcast)."""
+    tr = torch.einsum("...ij,...ij->...", Ra, Rb)  # trace(Ra^T Rb)
     return torch.arccos(((tr - 1) / 2).clamp(-1.0, 1.0))
 
 
@@ -96,6 +99,7 @@ class DecoupDrawerEnv(BaseEnv):
         self.floating_drive = tuple(float(v) for v in floating_drive)
         self.robot_model = robot_model
         self.scale_range = tuple(float(v) for v in scale_range)
+        self._stage_reward = torch.tensor(STAGE_REWARD)
         self.state_layout = LAYOUT if robot_uids == self.FLOATING else robot_layout(robot_model.dof)
         if reconfiguration_freq is None:
             reconfiguration_freq = 1 if num_envs == 1 else 0  # CPU: a new cabinet every episode
@@ -273,6 +277,7 @@ class DecoupDrawerEnv(BaseEnv):
         R = quaternion_to_matrix(torch.cat([*(p.q for p in poses.values()), joint_q])).split(link.q.shape[0])
         out = {k: (p.p, r) for (k, p), r in zip(poses.items(), R)}
         out["axis"] = R[-1][:, :, 0]
+        out["link_raw"] = link.raw_pose
         return out
 
     def hand_pose(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -305,7 +310,8 @@ class DecoupDrawerEnv(BaseEnv):
                     opening_frac=opening / self.travel, dist_ee_to_handle=dist_ee_to_handle,
                     dist_ee_mid_to_handle=dist_ee_mid_to_handle, ee_close_to_handle=close, stage=stage,
                     handle_pos=handle_p, handle_rot=handle_R, joint_axis=frames["axis"],
-                    hand_link_rot=frames["hand"][1], link_speed=link_speed, link_turn=link_turn)
+                    hand_link_rot=frames["hand"][1], link_speed=link_speed, link_turn=link_turn,
+                    link_raw_pose=frames["link_raw"], finger_pos=torch.cat([frames["finger1"][0], frames["finger2"][0]], 1))
 
     # ---- observations -------------------------------------------------------------------------------
     def state_parts(self, info: dict | None = None) -> dict[str, torch.Tensor]:
@@ -313,7 +319,7 @@ class DecoupDrawerEnv(BaseEnv):
         handle_p, axis = info["handle_pos"], info["joint_axis"]
         qpos = info["opening"][:, None]
         to_open = (self.travel[:, None] - qpos) * axis
-        link = self.target_link.pose.raw_pose
+        link = info["link_raw_pose"]
         hq = link[:, 3:]
         parts = dict(
             cab_pose=self.cabinet.pose.raw_pose,
@@ -324,7 +330,7 @@ class DecoupDrawerEnv(BaseEnv):
             travel=self.travel[:, None],
             opening=qpos,
         )
-        parts.update(self.agent.state_parts())
+        parts.update(self.agent.state_parts(info["finger_pos"]))
         return parts
 
     def get_obs(self, info: dict | None = None, unflattened: bool = False):
@@ -362,10 +368,10 @@ class DecoupDrawerEnv(BaseEnv):
     # ---- reward -------------------------------------------------------------------------------------
     def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
         hand_R, handle_R = info["hand_link_rot"], info["handle_rot"]
-        targets = handle_R[:, None] @ self.grasp_rot  # [b, 2, 3, 3]
-        angle = torch.minimum(_rot_angle(hand_R, targets[:, 0]), _rot_angle(hand_R, targets[:, 1]))
+        targets = handle_R[:, None] @ self.grasp_rot  # [b, 2, 3, 3]: the two grasps, one finger order each
+        angle = _rot_angle(hand_R[:, None], targets).min(dim=1).values
         gripper_angle_err = angle / torch.pi / torch.pi  # ManiSkill1: angle_distance() / pi, itself angle / pi
-        close, open_enough, static = info["ee_close_to_handle"], info["open_enough"], info["static"]
+        close, open_enough = info["ee_close_to_handle"], info["open_enough"]
 
         reward = (-3.0 * gripper_angle_err - 2.0 * info["dist_ee_to_handle"].mean(dim=1)
                   + _nc(info["dist_ee_mid_to_handle"], -0.01, 4e-3) - 1.0 - (DIST_COEF + VEL_COEF))
@@ -373,9 +379,7 @@ class DecoupDrawerEnv(BaseEnv):
         dist_reward = _nc(info["opening"], 0.0, self.travel * self.open_extent) * DIST_COEF
         link_vel_pen = -(info["link_speed"] + 0.5 * info["link_turn"])
         reward = reward + torch.where(close, dist_reward + torch.where(open_enough, link_vel_pen, vel_reward), 0.0)
-        stage_reward = (-(5.0 + VEL_COEF + DIST_COEF) + 0.5 * close + (VEL_COEF + 2.0) * (close & open_enough)
-                        + 1.0 * (close & open_enough & static))
-        return reward + stage_reward
+        return reward + self._stage_reward.to(reward.device)[info["stage"]]
 
     @contextlib.contextmanager
     def rewardless(self):

@@ -37,10 +37,12 @@ HAND_REST_IN_BASE = (0.5, -0.3, 0.7)
 FINGER_PAD_POINTS = np.stack([np.zeros(10), np.zeros(10), np.linspace(0.036, 0.054, 10)], axis=1)
 
 
-def finger_state(links) -> dict[str, torch.Tensor]:
-    """finger_pos and finger_vel slices of the state layouts: both fingers' world positions and velocities."""
-    return dict(finger_pos=torch.cat([link.pose.p for link in links], 1),
-                finger_vel=torch.cat([link.linear_velocity for link in links], 1))
+def finger_state(links, finger_pos: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """finger_pos and finger_vel slices of the state layouts: both fingers' world positions (read here unless the
+    step's success test has read them: `finger_pos` [b, 6]) and velocities."""
+    if finger_pos is None:
+        finger_pos = torch.cat([link.pose.p for link in links], 1)
+    return dict(finger_pos=finger_pos, finger_vel=torch.cat([link.linear_velocity for link in links], 1))
 
 
 def rot_to_quat_wxyz(R: np.ndarray) -> list[float]:
@@ -77,10 +79,11 @@ class DecoupFloatingGripper(FloatingPandaGripper):
         """[b, 4, 4] world pose of the hand (panda_hand)."""
         return self.hand.pose.to_transformation_matrix()
 
-    def state_parts(self) -> dict[str, torch.Tensor]:
+    def state_parts(self, finger_pos: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """s_ee of the state layout: virtual joints, finger world positions and velocities."""
         qpos, qvel = self.robot.get_qpos(), self.robot.get_qvel()
-        return dict(vq_pos=qpos[:, :6], vq_vel=qvel[:, :6], **finger_state((self.finger1_link, self.finger2_link)))
+        return dict(vq_pos=qpos[:, :6], vq_vel=qvel[:, :6],
+                    **finger_state((self.finger1_link, self.finger2_link), finger_pos))
 
     @staticmethod
     def qpos_for_pose(p_world: torch.Tensor, R_world: torch.Tensor) -> torch.Tensor:

@@ -75,9 +75,9 @@ class DecoupRobot(BaseAgent):
         return self.hand.linear_velocity - torch.cross(self.hand.angular_velocity, arm, dim=1), \
             self.hand.angular_velocity
 
-    def state_parts(self) -> dict[str, torch.Tensor]:
+    def state_parts(self, finger_pos: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         return dict(robot_qpos=self.robot.get_qpos(), robot_qvel=self.robot.get_qvel(),
-                    **finger_state((self.finger1_link, self.finger2_link)))
+                    **finger_state((self.finger1_link, self.finger2_link), finger_pos))
 
     def qp_qpos(self) -> torch.Tensor:
         """[b, n] positions of the QP's joints (base group, then arm)."""
