@@ -311,7 +311,8 @@ class DecoupDrawerEnv(BaseEnv):
                     dist_ee_mid_to_handle=dist_ee_mid_to_handle, ee_close_to_handle=close, stage=stage,
                     handle_pos=handle_p, handle_rot=handle_R, joint_axis=frames["axis"],
                     hand_link_rot=frames["hand"][1], link_speed=link_speed, link_turn=link_turn,
-                    link_raw_pose=frames["link_raw"], finger_pos=torch.cat([frames["finger1"][0], frames["finger2"][0]], 1))
+                    link_raw_pose=frames["link_raw"],
+                    finger_pos=torch.cat([frames["finger1"][0], frames["finger2"][0]], 1))
 
     # ---- observations -------------------------------------------------------------------------------
     def state_parts(self, info: dict | None = None) -> dict[str, torch.Tensor]:
