@@ -306,13 +306,17 @@ class DecoupDrawerEnv(BaseEnv):
         dist_ee_mid_to_handle = box_signed_distance(mid, self.grasp_half).max(dim=-1).values
         close = (dist_ee_to_handle.max(dim=1).values <= 0.01) & (dist_ee_mid_to_handle > 0)
         stage = close.long() + (close & open_enough).long() + (close & open_enough & static).long()
-        return dict(success=open_enough & static, open_enough=open_enough, static=static, opening=opening, qvel=qvel,
+        out = dict(success=open_enough & static, open_enough=open_enough, static=static, opening=opening, qvel=qvel,
                     opening_frac=opening / self.travel, dist_ee_to_handle=dist_ee_to_handle,
                     dist_ee_mid_to_handle=dist_ee_mid_to_handle, ee_close_to_handle=close, stage=stage,
                     handle_pos=handle_p, handle_rot=handle_R, joint_axis=frames["axis"],
                     hand_link_rot=frames["hand"][1], link_speed=link_speed, link_turn=link_turn,
-                    link_raw_pose=frames["link_raw"],
+                    link_raw_pose=frames["link_raw"], hand_link_pos=frames["hand"][0],
                     finger_pos=torch.cat([frames["finger1"][0], frames["finger2"][0]], 1))
+        # What the scripted opener reads (decoup/sim/opener.py): every step, reset and observation evaluates, so
+        # this is the state the next action is chosen in.
+        self.last_evaluation = out
+        return out
 
     # ---- observations -------------------------------------------------------------------------------
     def state_parts(self, info: dict | None = None) -> dict[str, torch.Tensor]:

@@ -35,16 +35,18 @@ class Oracle:
         self.timer.zero_()
 
     def act(self) -> torch.Tensor:
+        """The action for the env's present state, read from its latest success test (`last_evaluation`): call it
+        after a step, reset or observation of the env, as every driver does."""
         e = self.env
-        hand_p, hand_R = e.hand_pose()
-        handle_p, link_R = e.handle_pose()
+        info = e.last_evaluation
+        hand_p, hand_R = info["hand_link_pos"], info["hand_link_rot"]  # the floating gripper's hand is its link
+        handle_p, link_R = info["handle_pos"], info["handle_rot"]
         targets = link_R[:, None] @ e.grasp_rot  # two symmetric grasp frames
         ang = torch.stack([torch.arccos(((torch.einsum("bij,bij->b", hand_R, targets[:, k]) - 1) / 2).clamp(-1, 1))
                            for k in range(2)], 1)
         R_goal = torch.where((ang[:, 0] <= ang[:, 1])[:, None, None], targets[:, 0], targets[:, 1])
         approach = R_goal[:, :, 2]  # hand z at the goal: into the cabinet
-        axis = e.joint_axis()
-        info = e.evaluate()
+        axis = info["joint_axis"]
         tcp = hand_p + hand_R[:, :, 2] * TCP_OFFSET
 
         grasp_p = handle_p + approach * GRASP_DEPTH
