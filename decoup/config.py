@@ -130,6 +130,9 @@ class ControllerConfig:
 
     kind: str = option("qp", "qp (the paper) | qp_uniform | ik")
     lookahead_k: int = 10  # steps the skill is rolled ahead to decide the joint weighting
+    # Roll ahead every n-th step and keep its answer (z) in between: the roll-out is k floating steps, most of a
+    # robot step's cost; 1 = every step (the paper).
+    lookahead_every: int = 1
     omega1: float = 20.0  # the weight of the joints that should not move (the base when the arm alone reaches)
     omega2: float = 0.1  # the weight of the joints that should
     # The hand pose the robot tracks each step: commanded (where the skill's step drives the floating hand) or
@@ -354,7 +357,7 @@ POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_
             "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
             "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
             "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.workers",
-            "controller.lookahead_k", "controller.omega1", "controller.omega2",
+            "controller.lookahead_k", "controller.lookahead_every", "controller.omega1", "controller.omega2",
             "collect.episodes", "collect.episodes_per_shard", "collect.max_steps", "collect.workers",
             "vision.members", "vision.epochs", "vision.batch_size", "vision.lr", "vision.patience",
             "il.steps", "il.batch_size", "il.lr", "il.feature_dim", "il.gamma", "il.tau", "il.phi", "il.samples",

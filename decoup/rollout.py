@@ -53,7 +53,8 @@ def tracker(cfg, float_env, robot_env, driver):
 
     c, joints = cfg.controller, robot_env.unwrapped.robot_model.qp_joints
     return RobotTracker(float_env, robot_env, driver, c.kind, c.lookahead_k, c.omega1, c.omega2,
-                        locked=[joints.index(j) for j in cfg.robot.locked_joints], track=c.track, base=cfg.robot.base)
+                        locked=[joints.index(j) for j in cfg.robot.locked_joints], track=c.track, base=cfg.robot.base,
+                        lookahead_every=c.lookahead_every)
 
 
 class Rollout:

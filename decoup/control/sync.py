@@ -9,7 +9,8 @@ Each control step (`RobotTracker.step`):
 1. mirror the robot into the floating world: cabinet joint positions/velocities, the gripper's virtual joints
    set so its hand is where the robot's hand is (and moving as it moves), the fingers;
 2. `qp` only: roll the skill k steps ahead in the floating world from there and ask whether the arm alone
-   (base fixed) reaches that pose (z), then restore the floating world;
+   (base fixed) reaches that pose (z), then restore the floating world; every `lookahead_every`-th step, the
+   answer kept in between;
 3. the skill acts once in the floating world; x_h,t+dt is the hand pose that step drives the hand to
    (`track=commanded`, the default) or the pose it reached (`track=reached`);
 4. ẋ_ee,d = (x_h,t+dt - x_ee,t) / dt; the controller turns it into joint velocities; the robot steps with them
@@ -203,10 +204,11 @@ class RobotTracker:
 
     def __init__(self, float_env, robot_env, driver, controller: str = "qp", k: int = 10, omega1: float = 20.0,
                  omega2: float = 0.1, locked: list[int] | tuple[int, ...] = (), track: str = "commanded",
-                 base: str = "holonomic"):
+                 base: str = "holonomic", lookahead_every: int = 1):
         self.fe, self.re = float_env.unwrapped, robot_env.unwrapped
         self.robot_env = robot_env
         self.driver, self.k, self.kind, self.track = driver, k, controller, track
+        self.every = lookahead_every
         self.kin = RobotKinematics(self.re.robot_model)
         lim = self.re.robot_limits
         n_arm = len(self.re.robot_model.arm_joints)
@@ -220,6 +222,7 @@ class RobotTracker:
         self.fe.reset(seed=seed, options=options)
         self.driver.reset()
         self.log = StepLog()
+        self.t, self.z = 0, None
         self._observe(obs_r)
         return obs_r, info
 
@@ -250,7 +253,9 @@ class RobotTracker:
         mirror(fe, re)
         q6 = fe.agent.robot.get_qpos()[0, :6].numpy().astype(float)  # the floating hand where the robot's is
         q = re.agent.qp_qpos()[0].numpy().astype(float)
-        z = self.look_ahead(q) if self.kind == "qp" else None
+        if self.kind == "qp" and self.t % self.every == 0:
+            self.z = self.look_ahead(q)
+        z, self.t = self.z, self.t + 1
         action_f = self.driver.act(fe, self._float_obs())
         fe.step(action_f)
         p_h, R_h = (x[0].numpy().astype(float) for x in fe.hand_pose())  # reached

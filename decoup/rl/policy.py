@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules.distributions.utils import safetanh_noeps
 
 from decoup.artifacts import POLICY, ArtifactStore
 from decoup.rl.sac import make_actor
@@ -19,11 +20,18 @@ class Policy:
                                 features=payload.get("features", False))
         self.actor.load_state_dict(payload["actor"])
         self.actor.eval()
+        self._net = self.actor.module[0].module  # observation -> (loc, scale)
         self.device = device
         self.drive = tuple(float(v) for v in drive)  # the floating gripper's virtual-joint drive it trained with
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        if deterministic:
+            # TanhNormal's deterministic sample is its transforms applied to the base mean: with bounds [-1, 1]
+            # (make_actor's) its safe tanh of loc, the affine map to the bounds being the identity. Computed here
+            # without the TensorDict round trip, which costs more than the network at batch 1
+            # (tests/test_policy.py checks it against the actor).
+            return safetanh_noeps(self._net(obs.to(self.device).float())[0])
         from tensordict import TensorDict
 
         td = TensorDict(observation=obs.to(self.device).float(), batch_size=obs.shape[:1])
