@@ -1,9 +1,76 @@
 """The variants of the paper's Table I, named once: how a skill reaches the drawer (the floating gripper itself,
 or the robot tracking it) and what it sees (the true object state, or the vision estimate); and the baselines
-that control the robot directly."""
+that control the robot directly. Everything that needs to know what a variant is (the command line, the
+pipeline, eval and the report) asks this registry; nothing else parses a variant's name."""
 
-VARIANTS = ("ee-s", "robot-s", "ee-v", "robot-v", "sac-robot", "bc-robot", "bcq-robot")
-TRACKED = ("robot-s", "robot-v")  # the robot follows the floating gripper through the whole-body controller
-VISION_VARIANTS = ("ee-v", "robot-v")  # the object state from the PointNet ensembles
-TRUE_STATE_SKILL = ("ee-s", "robot-s")  # the decoupled skill on the true object state
-IL_VARIANTS = ("bc-robot", "bcq-robot")  # decoup train-il's baselines
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from decoup.artifacts import IL_POLICY, POLICY, VISION
+
+SKILL, SAC_ROBOT, IL = "skill", "sac-robot", "il"  # what acts: the decoupled skill, SAC on the robot, train-il's
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    body: str  # "ee": the floating gripper; "robot": the robot
+    state: str  # "truth": the simulator's object state; "vision": the PointNet ensembles'
+    policy: str  # SKILL | SAC_ROBOT | IL
+    algo: str = ""  # IL: train-il's il.algo
+
+    @property
+    def tracked(self) -> bool:
+        """The robot follows the floating gripper through the whole-body controller."""
+        return self.body == "robot" and self.policy == SKILL
+
+    @property
+    def vision(self) -> bool:
+        return self.state == "vision"
+
+    @property
+    def on_robot(self) -> bool:
+        return self.body == "robot"
+
+    @property
+    def consumes(self) -> tuple[str, ...]:
+        """The artifact kinds its evaluation reads."""
+        return (IL_POLICY,) if self.policy == IL else (POLICY, VISION) if self.vision else (POLICY,)
+
+    def eval_overrides(self) -> dict[str, str]:
+        """The eval settings that make this variant (the artifacts it reads are added by the caller)."""
+        return {"eval.agent": self.body, "eval.state": self.state}
+
+
+REGISTRY: dict[str, Variant] = {v.name: v for v in (
+    Variant("ee-s", "ee", "truth", SKILL),
+    Variant("robot-s", "robot", "truth", SKILL),
+    Variant("ee-v", "ee", "vision", SKILL),
+    Variant("robot-v", "robot", "vision", SKILL),
+    Variant("sac-robot", "robot", "truth", SAC_ROBOT),
+    Variant("bc-robot", "robot", "truth", IL, "bc"),
+    Variant("bcq-robot", "robot", "truth", IL, "bcq"),
+)}
+
+
+def get(name: str) -> Variant:
+    return REGISTRY[name]
+
+
+def identify(body: str, state: str, policy: str, algo: str = "") -> Variant:
+    """The variant an evaluation is, from what it ran: its body and state source (eval.agent, eval.state), what
+    acted, and for IL the algorithm."""
+    for v in REGISTRY.values():
+        if v.policy == policy and (v.algo == algo if policy == IL else
+                                   v.state == state and (policy == SAC_ROBOT or v.body == body)):
+            return v
+    raise KeyError(f"no variant acts with {policy} {algo} on {body} from {state}")
+
+
+VARIANTS = tuple(REGISTRY)
+TRACKED = tuple(n for n, v in REGISTRY.items() if v.tracked)
+VISION_VARIANTS = tuple(n for n, v in REGISTRY.items() if v.vision)
+TRUE_STATE_SKILL = tuple(n for n, v in REGISTRY.items() if v.policy == SKILL and not v.vision)
+IL_VARIANTS = tuple(n for n, v in REGISTRY.items() if v.policy == IL)
+ON_ROBOT = tuple(n for n, v in REGISTRY.items() if v.on_robot)

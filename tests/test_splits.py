@@ -101,3 +101,17 @@ def test_preset_paper_is_the_papers_pure_sac():
     assert robot.rl.demo_episodes == 0 and (paper.eval.episodes, list(paper.eval.seeds)) == (100, [0, 1, 2])
     quick = config.load([])
     assert quick.rl.demo_episodes > 0 and quick.rl.relative_features and quick.rl.critic_layer_norm
+
+
+def test_a_train_column_is_the_skills_own_training_cabinets(tmp_path):
+    """--split train under another split's settings would evaluate cabinets the skill never trained on (split 1's
+    train side holds split 0's test cabinets): refused, naming the skill's own split; its own train split passes."""
+    store = ArtifactStore(tmp_path)
+    pid = _policy(store, SPLIT[0]["train"])
+    assert_user_error(run_main("eval", "preset=smoke", "--split", "train", "--split-id", "1", f"policy={pid}",
+                               "--agent", "ee", f"outputs_dir={tmp_path}"),
+                      f"policy {pid} never trained on", "cabinets.split_id=0")
+    check_unseen(config.load(["preset=smoke", "cabinets.split=train"]), store, {"policy": pid})
+    with pytest.raises(UserError, match="never trained on"):  # a skill trained on a subset: not the train column
+        check_unseen(config.load(["preset=smoke", "cabinets.split=train"]), store,
+                     {"policy": _policy(store, SPLIT[0]["train"][:5])})

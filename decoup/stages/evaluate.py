@@ -24,7 +24,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from decoup import config, seeds, threads
+from decoup import config, seeds, threads, variants
 from decoup.artifacts import IL_POLICY, POLICY, PRODUCERS, RESULTS, VISION, ArtifactStore
 from decoup.cost import Cost
 from decoup.errors import UserError
@@ -92,11 +92,8 @@ def _load_policy(cfg, store):
 
 
 def variant_name(cfg, policy_agent: str, il_algo: str | None = None) -> str:
-    if il_algo:
-        return f"{il_algo}-robot"
-    if policy_agent != FLOATING:
-        return "sac-robot"
-    return f"{cfg.eval.agent}-{'v' if cfg.eval.state == 'vision' else 's'}"
+    acting = variants.IL if il_algo else variants.SAC_ROBOT if policy_agent != FLOATING else variants.SKILL
+    return variants.identify(cfg.eval.agent, cfg.eval.state, acting, il_algo or "").name
 
 
 def check(cfg, store: ArtifactStore | None = None) -> tuple[str, str]:
@@ -134,9 +131,9 @@ def check(cfg, store: ArtifactStore | None = None) -> tuple[str, str]:
 
 def check_unseen(cfg, store, upstream: dict[str, str]) -> None:
     """Off the train split, the cabinets must be unseen by every model behind the skill (their manifests'
-    `trained_on`): a policy trained under split 0 and tested under --split-id 1 would meet 6 of its own."""
-    if cfg.cabinets.split == "train":
-        return
+    `trained_on`): a policy trained under split 0 and tested under --split-id 1 would meet 6 of its own. On the
+    train split they must be the acting policy's own training cabinets: --split train under another split's settings
+    would fill a train column with cabinets the skill never saw."""
     ids = {s.id for s in catalog.select(cfg.cabinets)}
     for kind, ref in upstream.items():
         art = store.resolve(kind, ref, verify=False)
@@ -144,6 +141,15 @@ def check_unseen(cfg, store, upstream: dict[str, str]) -> None:
         if seen is None:
             raise UserError(f"{kind} {art.id} does not record the cabinets it trained on",
                             f"make it again with this decoup ('{PRODUCERS[kind]}')")
+        if cfg.cabinets.split == "train":
+            unseen = sorted(ids - set(seen))
+            if unseen and kind in (POLICY, IL_POLICY):
+                own = art.manifest.get("config", {}).get("cabinets", {})
+                raise UserError(f"{kind} {art.id} never trained on {len(unseen)} of these train cabinets "
+                                f"({', '.join(unseen[:3])}): the train split is the skill's own training cabinets",
+                                f"use its split (cabinets.split_id={own.get('split_id')} "
+                                f"cabinets.train_size={own.get('train_size')}), or an unseen split")
+            continue
         both = sorted(ids & set(seen))
         if both:
             raise UserError(f"{kind} {art.id} trained on {len(both)} of these {cfg.cabinets.split} cabinets "
@@ -275,7 +281,7 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir, cost) -
         with open(w.dir / "episodes.jsonl", "w") as f:
             for e in episodes:
                 f.write(json.dumps(e) + "\n")
-        robot = variant.startswith("robot")
+        robot = variants.get(variant).tracked  # the controller is what the tracked variants' robot follows with
         info = dict(variant=variant, controller=cfg.controller.kind if robot else None,
                     track=cfg.controller.track if robot else None,
                     state=cfg.eval.state, split=cfg.cabinets.split, train_size=cfg.cabinets.train_size,

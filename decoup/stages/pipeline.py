@@ -24,6 +24,7 @@ from omegaconf import OmegaConf
 from rich.console import Console
 
 from decoup import config
+from decoup import variants as variant_registry
 from decoup.artifacts import DATASET, IL_POLICY, POLICY, RESULTS, VISION, ArtifactStore, write_json_atomic
 from decoup.errors import UserError
 from decoup.sim import catalog
@@ -31,15 +32,6 @@ from decoup.stages import collect, train_rl
 from decoup.stages.collect import COLLECT_KEYS
 from decoup.stages.train_rl import ROBOT_TRAINING_KEYS, TRAINING_KEYS
 from decoup.stages.train_rl import UNREAD as TRAIN_UNREAD
-from decoup.variants import IL_VARIANTS
-
-# Variant -> eval overrides (the policy is filled in per step).
-VARIANT_OVERRIDES = {
-    "ee-s": dict(agent="ee", state="truth"), "robot-s": dict(agent="robot", state="truth"),
-    "ee-v": dict(agent="ee", state="vision"), "robot-v": dict(agent="robot", state="vision"),
-    "sac-robot": dict(agent="robot", state="truth"),
-    "bc-robot": dict(agent="robot", state="truth"), "bcq-robot": dict(agent="robot", state="truth"),
-}
 
 
 @dataclass
@@ -147,7 +139,8 @@ def check(cfg) -> None:
 
 def disk_needed(cfg) -> int:
     """The skill's training and the two collections; SAC-robot's training when it is a variant."""
-    agents = 2 if "sac-robot" in cfg.pipeline.variants else 1
+    agents = 2 if any(variant_registry.get(v).policy == variant_registry.SAC_ROBOT
+                      for v in cfg.pipeline.variants) else 1
     heldout = derive(cfg, {"collect.episodes": cfg.pipeline.heldout_episodes})
     return agents * train_rl.disk_needed(cfg) + collect.disk_needed(cfg) + collect.disk_needed(heldout)
 
@@ -155,17 +148,18 @@ def disk_needed(cfg) -> int:
 def run(cfg) -> int:
     check(cfg)
     p = Pipeline(cfg)
-    variants = list(cfg.pipeline.variants)
+    variants = [variant_registry.get(v) for v in cfg.pipeline.variants]
+    acting = {v.policy for v in variants}
     train = dict(**{"cabinets.split": "train"})
     policy = p.run(Step("train-rl", "train_rl", POLICY, TRAIN, train | {"rl.agent": "floating_gripper"},
                          unread=TRAIN_UNREAD))
     sac_robot = None
-    if "sac-robot" in variants:
+    if variant_registry.SAC_ROBOT in acting:
         # The same SAC as the skill's, demonstrations included (the robot performs them through the QP).
         sac_robot = p.run(Step("train-rl (SAC-robot)", "train_rl", POLICY, ROBOT_TRAINING_KEYS,
                                train | {"rl.agent": cfg.robot.name}, unread=TRAIN_UNREAD))
     vision = None
-    if any(v.endswith("-v") for v in variants):
+    if any(v.vision for v in variants):
         skill = policy if cfg.collect.skill != "oracle" else "oracle"
         parents = {} if skill == "oracle" else {POLICY: policy}
         dataset = p.run(Step("collect", "collect", DATASET, COLLECT, train | {"collect.skill": skill}, parents))
@@ -178,7 +172,7 @@ def run(cfg) -> int:
                             {"vision.dataset": dataset, "vision.heldout_dataset": heldout},
                             dict(dataset=dataset, heldout_dataset=heldout)))
     il = {}  # BC-robot / BCQ-robot: demonstrations of the decoupled system, then offline training
-    il_algos = [v.split("-")[0] for v in variants if v in IL_VARIANTS]
+    il_algos = [v.algo for v in variants if v.policy == variant_registry.IL]
     if il_algos:
         skill = policy if cfg.collect.skill != "oracle" else "oracle"
         parents = {} if skill == "oracle" else {POLICY: policy}
@@ -189,17 +183,17 @@ def run(cfg) -> int:
                                   {"il.algo": algo, "il.dataset": demos}, dict(dataset=demos)))
     for variant in variants:
         for where, cabinets in evaluations(cfg, p.console if variant == variants[0] else None):
-            over = {f"eval.{k}": v for k, v in VARIANT_OVERRIDES[variant].items()} | cabinets
-            if variant in IL_VARIANTS:
-                art = il[variant.split("-")[0]]
+            over = variant.eval_overrides() | cabinets
+            if variant.policy == variant_registry.IL:
+                art = il[variant.algo]
                 over["eval.il_policy"], parents = art, {IL_POLICY: art}
             else:
-                skill = sac_robot if variant == "sac-robot" else policy
+                skill = sac_robot if variant.policy == variant_registry.SAC_ROBOT else policy
                 over["eval.policy"], parents = skill, {POLICY: skill}
-            if variant.endswith("-v"):
+            if variant.vision:
                 over["eval.vision"] = vision
                 parents[VISION] = vision
-            p.run(Step(f"eval {variant} {where}", "evaluate", RESULTS, EVAL, over, parents))
+            p.run(Step(f"eval {variant.name} {where}", "evaluate", RESULTS, EVAL, over, parents))
     if cfg.pipeline.report:
         importlib.import_module("decoup.stages.report").run(cfg)
     Console().print(f"pipeline: {len(p.ran)} steps run, {len(p.skipped)} up to date")

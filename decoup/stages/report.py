@@ -27,7 +27,7 @@ from decoup.errors import UserError
 from decoup.progress import rate_text
 from decoup.sim.catalog import CABINET_SETS, DEFAULT_SET
 from decoup.stats import mean_ci95, wilson
-from decoup.variants import IL_VARIANTS, TRACKED, TRUE_STATE_SKILL, VARIANTS, VISION_VARIANTS
+from decoup.variants import IL_VARIANTS, ON_ROBOT, TRACKED, TRUE_STATE_SKILL, VARIANTS, VISION_VARIANTS
 
 KIND = REPORT
 SCHEMA_VERSION = 1
@@ -137,7 +137,6 @@ def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, 
 
 # Evaluation settings that define an experiment when off their default, and the variants that read them. Every key
 # of the sections an evaluation reads is here or in NEUTRAL (tests/test_report.py checks it).
-ON_ROBOT = TRACKED + ("sac-robot", "bc-robot", "bcq-robot")
 SETTINGS = {"cabinets.scale": VARIANTS, "cabinets.ids": VARIANTS, "cabinets.randomize_scale": VARIANTS,
             "sim.backend": VARIANTS, "sim.max_episode_steps": VARIANTS, "sim.open_extent": VARIANTS,
             "controller.lookahead_k": TRACKED, "controller.lookahead_every": TRACKED,
