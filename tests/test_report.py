@@ -52,9 +52,11 @@ def _results(store, variant, split, success, lengths, *, controller=None, train_
 
 
 def _policy(store, agent, success=(0.5,), run_id=None, seed=0, train_size=15, split_id=0, preset="quick",
-            cabinets=None):
-    cfg = json.loads(json.dumps(BASE))
-    cfg.update(seed=seed, preset_name=preset)
+            cabinets=None, rl=None):
+    """A skill as train-rl writes it: its recipe's configuration with the given training settings."""
+    cfg = config.to_dict(config.load([f"preset={preset}"]))
+    cfg.update(seed=seed)
+    cfg["rl"].update(rl or {})
     cfg["cabinets"].update(split="train", train_size=train_size, split_id=split_id, **(cabinets or {}))
     with store.write("policy", schema_version=1, config=cfg, run_id=run_id) as w:
         rows = ["env_steps,eval_success,eval_return"] + [f"{1000 * (i + 1)},{s},{-50 + 10 * s}"
@@ -64,13 +66,16 @@ def _policy(store, agent, success=(0.5,), run_id=None, seed=0, train_size=15, sp
     return w.run_id
 
 
-def _vision(store, robot):
-    """A vision artifact whose ensembles learnt from the clouds of `robot` (its dataset's robot.name)."""
+def _vision(store, robot, vision=None):
+    """A vision artifact whose ensembles learnt from the clouds of `robot` (its dataset's robot.name), with these
+    vision settings."""
     cfg = json.loads(json.dumps(BASE))
     cfg["robot"]["name"] = robot
     with store.write("dataset", schema_version=1, config=cfg) as w:
         (w.dir / "info.json").write_text("{}")
-    with store.write("vision", schema_version=1, config=BASE, parents={"dataset": w.run_id}) as v:
+    vcfg = json.loads(json.dumps(BASE))
+    vcfg["vision"].update(vision or {})
+    with store.write("vision", schema_version=1, config=vcfg, parents={"dataset": w.run_id}) as v:
         (v.dir / "metrics.json").write_text("{}")
     return v.run_id
 
@@ -361,3 +366,61 @@ def test_a_report_on_artifacts_without_costs_says_so(store):
     s, _ = store
     _, text = _run(s)
     assert "No artifact behind this report records its cost" in _section(text, "Where the time went")
+
+
+def test_a_skill_of_another_step_budget_is_never_pooled_with_the_recipes_trainings(tmp_path):
+    """Two recipe trainings (seeds 0, 1) and a third with rl.total_steps off the recipe under a reused seed number:
+    Table I pools the two; the third is an experiment of its own and replaces neither."""
+    s = ArtifactStore(tmp_path)
+    for seed, rate in ((0, 0.6), (1, 0.8)):
+        _results(s, "ee-s", "test", [rate], [100], skill=_policy(s, "floating_gripper", seed=seed), episodes=10)
+    short = _policy(s, "floating_gripper", seed=1, rl=dict(total_steps=30_000))
+    _results(s, "ee-s", "test", [0.1], [190], skill=short, episodes=10)
+    _, text = _run(s)
+    assert "| ee-s | quick | — | 0.70 [" in _section(text, "Table I")
+    assert "2 x 10" in _section(text, "Table I")
+    assert "skill rl.total_steps=30000 | 0.10 [" in _section(text, "Settings off their defaults")
+
+
+def test_every_training_key_makes_another_skill_or_is_neutral():
+    """Changing any key of a training's sections other than the declared neutral ones makes another skill; each
+    neutral key exists in the configuration (a renamed key is not silently neutral)."""
+    quick = config.to_dict(config.load([]))
+    leaves = report._leaves({s: quick[s] for s in report.training_sections("sac-robot") + ("il",)})
+    assert all(any(k == n or k.startswith(f"{n}.") for k in leaves) for n in report.TRAINING_NEUTRAL), \
+        [n for n in report.TRAINING_NEUTRAL if not any(k == n or k.startswith(f"{n}.") for k in leaves)]
+    for kind in ("skill", "sac-robot", "il-policy"):
+        sections = report.training_sections(kind)
+        for key, value in report._leaves({s: quick[s] for s in sections}).items():
+            other = (not value if isinstance(value, bool) else value + 1 if isinstance(value, int | float)
+                     else [*value, 0] if isinstance(value, list) else f"{value}x")
+            cfg = json.loads(json.dumps(quick))
+            node = cfg
+            *path, leaf = key.split(".")
+            for part in path:
+                node = node[part]
+            node[leaf] = other
+            off = report.training_off(cfg, quick, sections)
+            assert bool(off) != report._neutral(key), key
+
+
+def test_a_second_vision_artifact_of_other_settings_makes_its_own_row(store):
+    s, ids = store
+    recipe = _vision(s, "mobile_panda")
+    fewer = _vision(s, "mobile_panda", vision=dict(epochs=1))
+    robot = dict(name="mobile_panda", camera=config.to_dict(config.load([]))["robot"]["camera"])  # not smoke's
+    for vision, rate, length in ((recipe, 0.7, 100), (fewer, 0.2, 180)):
+        _results(s, "robot-v", "test", [rate], [length], controller="qp", skill=ids["policy"], episodes=10,
+                 vision=vision, robot=robot)
+    _, text = _run(s)
+    assert "| robot-v | quick | — | 0.70 [" in _section(text, "Table I")  # the newer one takes nothing over
+    assert "vision vision.epochs=1 | 0.20 [" in _section(text, "Settings off their defaults")
+
+
+def test_robot_model_and_the_il_variants_cameras_are_settings():
+    cfg = json.loads(json.dumps(BASE))
+    cfg["robot"]["model"]["held_joints"] = {"right_panda_joint1": 0.5}
+    cfg["robot"]["camera"]["fov_deg"] = 30
+    assert ("robot.model.held_joints.right_panda_joint1", 0.5) in report._changed(cfg, "robot-s")
+    assert ("robot.camera.fov_deg", 30) in report._changed(cfg, "bc-robot")
+    assert report._changed(cfg, "ee-s") == ()

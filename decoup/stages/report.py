@@ -114,45 +114,109 @@ class Result:
         return self.pooled or (self,)
 
 
-# Training settings that make another skill when off their default (a recipe's own values are the recipe's): its
-# results are an experiment, shown beside the default skill's, never pooled with them.
-TRAINING_SETTINGS = ("rl.floating_drive", "cabinets.randomize_scale")
+# The configuration a trained artifact's training read: the sections of train-rl (SAC-robot's with the controller,
+# which moves its demonstrations) and of train-il. Every key of them off its recipe's value makes another skill: its
+# results are an experiment, shown beside the recipe's trainings, never pooled with them. The exceptions leave the
+# skill as it is or are columns of their own (tests/test_report.py checks that every key is one or the other).
+def training_sections(kind: str) -> tuple[str, ...]:
+    """kind: "skill", "sac-robot" or IL_POLICY."""
+    from decoup.stages.train_rl import ROBOT_TRAINING_KEYS, TRAINING_KEYS
+
+    return {"skill": TRAINING_KEYS, "sac-robot": ROBOT_TRAINING_KEYS, IL_POLICY: ("seed", "il")}[kind]
+
+
+TRAINING_NEUTRAL = {
+    "seed": "the training seed: trainings of one recipe are pooled over it",
+    "device": "where the same computation runs",
+    "cabinets.split": "a skill trains on the train split only (train-rl refuses others)",
+    "cabinets.split_id": "a column of its own", "cabinets.train_size": "a column of its own",
+    "robot.camera": "training renders nothing", "robot.locked_joints": "read by evaluations only",
+    "sim.render_backend": "training renders nothing",
+    "rl.agent": "the variant: the floating gripper's skill or SAC-robot on robot.name (a column)",
+    "rl.eval_every": "progress evaluations", "rl.eval_episodes": "progress evaluations",
+    "rl.checkpoint_every": "how a run is saved", "rl.checkpoint_buffer": "how a run is saved",
+    "rl.buffer_memmap": "where the replay buffer lives, not what it holds",
+    "il.dataset": "an artifact id: its cabinets are the columns", "il.checkpoint_every": "how a run is saved",
+}
+
+
+def _frozen(v):
+    """A setting's value as part of a group key: lists (nested too) as tuples."""
+    return tuple(_frozen(x) for x in v) if isinstance(v, list | tuple) else v
+
+
+def _leaves(node: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in node.items():
+        key = f"{prefix}{k}"
+        out.update(_leaves(v, f"{key}.") if isinstance(v, dict) else {key: v})
+    return out
+
+
+def training_off(cfg: dict, default: dict, sections) -> tuple[tuple[str, object], ...]:
+    """The keys of a training configuration's `sections` whose value differs from the recipe's `default`, less the
+    neutral ones; a key the artifact predates takes the default's value."""
+    want = _leaves({s: default[s] for s in sections if s in default})
+    got = _leaves({s: cfg[s] for s in sections if s in cfg})
+    return tuple((f"skill {k}", _frozen(v)) for k, d in want.items()
+                 if (v := got.get(k, d)) != d and not _neutral(k))
+
+
+def _neutral(key: str) -> bool:
+    return any(key == n or key.startswith(f"{n}.") for n in TRAINING_NEUTRAL)
+
+
+def _vision_settings(store: ArtifactStore, ref: str) -> tuple[tuple[str, object], ...]:
+    """What makes a vision artifact another estimator: its vision settings and those of the collection it learnt
+    from, off their recipe's values (artifact ids and process counts aside)."""
+    art = store.resolve(VISION, ref, verify=False)
+    data = store.resolve(DATASET, art.manifest["parents"]["dataset"], verify=False).manifest["config"]
+    out = []
+    for cfg, section, neutral in ((art.manifest["config"], "vision", ("dataset", "heldout_dataset")),
+                                  (data, "collect", ("workers", "episodes_per_shard"))):
+        default = _defaults(preset=str(cfg.get("preset_name", "")) or None)[section]
+        out += [(f"vision {section}.{k}", _frozen(v))
+                for k, d in default.items() if k not in neutral and (v := cfg.get(section, {}).get(k, d)) != d]
+    return tuple(out)
 
 
 def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, int, tuple]:
-    """(training seed, recipe, train_size, split_id, training settings off their default) of a skill artifact; an
+    """(training seed, recipe, train_size, split_id, training settings off their recipe's) of a skill artifact; an
     il-policy's cabinets are its dataset's."""
     art = store.resolve(kind, ref, verify=False)
     cfg = art.manifest["config"]
     cabinets = cfg["cabinets"]
+    recipe = str(cfg.get("preset_name", ""))
     if kind == IL_POLICY:
         cabinets = store.resolve(DATASET, art.manifest["parents"]["dataset"],
                                  verify=False).manifest["config"]["cabinets"]
-    recipe = str(cfg.get("preset_name", ""))
-    default = _defaults(preset=recipe or None)
-    off = tuple((f"skill {key}", tuple(v) if isinstance(v, list) else v) for key in TRAINING_SETTINGS
-                if (v := _get(cfg, key, _get(default, key))) != _get(default, key))
+        sections, robot = training_sections(IL_POLICY), None
+    else:
+        sac_robot = art.manifest.get("agent", "floating_gripper") != "floating_gripper"
+        sections = training_sections("sac-robot" if sac_robot else "skill")
+        robot = cfg.get("robot", {}).get("name") if sac_robot else None
+    off = training_off(cfg, _defaults(robot, preset=recipe or None), sections)
     return int(cfg["seed"]), recipe, int(cabinets["train_size"]), int(cabinets["split_id"]), off
 
 
 # Evaluation settings that define an experiment when off their default, and the variants that read them. Every key
 # of the sections an evaluation reads is here or in NEUTRAL (tests/test_report.py checks it).
+SEEING = VISION_VARIANTS + IL_VARIANTS  # the variants that act on the robot's point clouds
 SETTINGS = {"cabinets.scale": VARIANTS, "cabinets.ids": VARIANTS, "cabinets.randomize_scale": VARIANTS,
             "sim.backend": VARIANTS, "sim.max_episode_steps": VARIANTS, "sim.open_extent": VARIANTS,
             "controller.lookahead_k": TRACKED, "controller.lookahead_every": TRACKED,
             "controller.omega1": TRACKED, "controller.omega2": TRACKED,
             "controller.track": TRACKED, "robot.reference_drive": TRACKED, "robot.base": TRACKED,
             "robot.arm_vel_limit": ON_ROBOT, "robot.base_vel_limit": ON_ROBOT,
-            "robot.camera.width": VISION_VARIANTS, "robot.camera.height": VISION_VARIANTS,
-            "robot.camera.fov_deg": VISION_VARIANTS, "robot.camera.shader": VISION_VARIANTS,
-            "robot.camera.position": VISION_VARIANTS, "robot.camera.draw_robot": VISION_VARIANTS,
+            "robot.model": ON_ROBOT, **{f"robot.camera.{k}": SEEING for k in
+                                        ("width", "height", "fov_deg", "shader", "position", "draw_robot")},
             "eval.open_margin": VISION_VARIANTS, "eval.handle_offset": TRUE_STATE_SKILL,
             "eval.handle_noise": TRUE_STATE_SKILL}
 # Keys a result records as its own columns (variant, skill, seeds, controller, robot, locked joints, cabinets,
 # split) or that leave its episodes as they are (process counts, recordings, the reward's scale): never an
 # experiment.
 NEUTRAL = ("eval.agent", "eval.state", "eval.policy", "eval.vision", "eval.il_policy", "eval.workers",
-           "eval.record", "eval.seeds", "eval.episodes", "controller.kind", "robot.name", "robot.model",
+           "eval.record", "eval.seeds", "eval.episodes", "controller.kind", "robot.name",
            "robot.locked_joints", "cabinets.source", "cabinets.catalog", "cabinets.root", "cabinets.split",
            "cabinets.split_id", "cabinets.train_size", "cabinets.n", "cabinets.family_seed", "sim.render_backend",
            "sim.num_envs", "sim.reward_mode")
@@ -198,15 +262,21 @@ def _changed(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
         out.append(("cabinets.source" if c.get("source", "procedural") != "procedural" else "cabinets.catalog",
                     cabinet_set(cfg)))
     for key, variants in SETTINGS.items():
-        value = _get(cfg, key, _get(default, key))
-        if variant in variants and value != _get(default, key):
-            out.append((key, tuple(value) if isinstance(value, list) else value))  # a group key: hashable
+        want = _get(default, key)
+        value = _get(cfg, key, want)
+        if variant not in variants or value == want:
+            continue
+        # A section (robot.model) counts by its keys; values are part of a group key: hashable.
+        pairs = [(f"{key}.{k}", _get(value, k)) for k in {**_leaves(want), **_leaves(value)}] \
+            if isinstance(want, dict) else [(key, value)]
+        out += [(k, _frozen(v)) for k, v in pairs if v != _get(default, k)]
     return tuple(out)
 
 
-def _result(art: Artifact, trained, seen_by) -> Result:
-    """A results artifact as a Result; `trained(kind, ref)` is `_trained` and `seen_by(vision)` the robot whose
-    clouds trained a vision artifact, both memoized by the caller: many results share one skill and one vision."""
+def _result(art: Artifact, trained, seen_by, vision_settings) -> Result:
+    """A results artifact as a Result; `trained(kind, ref)` is `_trained`, `seen_by(vision)` the robot whose clouds
+    trained a vision artifact and `vision_settings(vision)` its `_vision_settings`, all memoized by the caller: many
+    results share one skill and one vision."""
     info = json.loads(art.file("eval_info.json").read_text())
     r = Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
                split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
@@ -219,7 +289,7 @@ def _result(art: Artifact, trained, seen_by) -> Result:
         robot = seen_by(vision)
         # Ensembles trained on another body's clouds are an experiment beside the robot's own, never pooled with it.
         other = (("eval.vision", vision),) if robot != r.robot else ()
-        r = replace(r, vision_robot=robot, changed=r.changed + other)
+        r = replace(r, vision_robot=robot, changed=r.changed + other + vision_settings(vision))
     if not r.learned:
         return r
     kind = IL_POLICY if r.variant in IL_VARIANTS else POLICY
@@ -233,11 +303,12 @@ def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
 
     trained = functools.cache(functools.partial(_trained, store))
     seen_by = functools.cache(functools.partial(vision_artifact.trained_robot, store))
+    vision_settings = functools.cache(functools.partial(_vision_settings, store))
     newest: dict[tuple, Result] = {}
     skipped = []
     for art in store.list(RESULTS):  # oldest first, so a later run replaces an earlier one
         try:
-            r = _result(art, trained, seen_by)
+            r = _result(art, trained, seen_by, vision_settings)
         except (OSError, ValueError, KeyError, TypeError, UserError) as exc:
             skipped.append(f"`{art.id}` ({type(exc).__name__}: {exc})")
             continue
