@@ -102,6 +102,8 @@ def test_eval_ee_and_robot_with_the_oracle(tmp_path):
     info = json.loads(robot.file("eval_info.json").read_text())
     assert info["aggregated"]["episodes"] == 2 and info["skill"] == "oracle" and info["controller"] == "qp"
     assert [r["episodes"] for r in info["per_seed"]] == [2]
+    assert info["cell"] == dict(variant="robot-s", cabinets="default", split="test", robot="mobile_panda",
+                                skill="oracle", settings=[])  # the cell it measured, under its day's defaults
     traces = np.load(robot.file("traces.npz"))
     assert traces["qdot"].shape == (sum(e["length"] for e in eps), 11)
     assert np.abs(traces["qdot"][:, 4:]).max() == pytest.approx(m["max_qdot"])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from decoup import config
+from decoup import cells, config
 from decoup.artifacts import ArtifactStore
 from decoup.stages import report
 from decoup.stats import mean_ci95, wilson
@@ -313,14 +313,14 @@ def test_every_evaluation_key_is_a_setting_or_neutral():
     def keys(node, prefix):
         for k, v in node.items():
             key = f"{prefix}.{k}"
-            if isinstance(v, dict) and key not in report.SETTINGS and not key.startswith(report.NEUTRAL):
+            if isinstance(v, dict) and key not in cells.SETTINGS and not key.startswith(cells.NEUTRAL):
                 yield from keys(v, key)
             else:
                 yield key
 
     for section in ("eval", "controller", "robot", "cabinets", "sim"):
         for key in keys(cfg[section], section):
-            assert key in report.SETTINGS or key.startswith(report.NEUTRAL), key
+            assert key in cells.SETTINGS or key.startswith(cells.NEUTRAL), key
 
 
 def test_an_evaluation_with_other_controller_weights_is_an_experiment(store):
@@ -386,12 +386,12 @@ def test_every_training_key_makes_another_skill_or_is_neutral():
     """Changing any key of a training's sections other than the declared neutral ones makes another skill; each
     neutral key exists in the configuration (a renamed key is not silently neutral)."""
     quick = config.to_dict(config.load([]))
-    leaves = report._leaves({s: quick[s] for s in report.training_sections("sac-robot") + ("il",)})
-    assert all(any(k == n or k.startswith(f"{n}.") for k in leaves) for n in report.TRAINING_NEUTRAL), \
-        [n for n in report.TRAINING_NEUTRAL if not any(k == n or k.startswith(f"{n}.") for k in leaves)]
+    leaves = cells.leaves({s: quick[s] for s in cells.training_sections("sac-robot") + ("il",)})
+    assert all(any(k == n or k.startswith(f"{n}.") for k in leaves) for n in cells.TRAINING_NEUTRAL), \
+        [n for n in cells.TRAINING_NEUTRAL if not any(k == n or k.startswith(f"{n}.") for k in leaves)]
     for kind in ("skill", "sac-robot", "il-policy"):
-        sections = report.training_sections(kind)
-        for key, value in report._leaves({s: quick[s] for s in sections}).items():
+        sections = cells.training_sections(kind)
+        for key, value in cells.leaves({s: quick[s] for s in sections}).items():
             other = (not value if isinstance(value, bool) else value + 1 if isinstance(value, int | float)
                      else [*value, 0] if isinstance(value, list) else f"{value}x")
             cfg = json.loads(json.dumps(quick))
@@ -400,8 +400,8 @@ def test_every_training_key_makes_another_skill_or_is_neutral():
             for part in path:
                 node = node[part]
             node[leaf] = other
-            off = report.training_off(cfg, quick, sections)
-            assert bool(off) != report._neutral(key), key
+            off = cells.training_off(cfg, quick, sections)
+            assert bool(off) != cells.training_neutral(key), key
 
 
 def test_a_second_vision_artifact_of_other_settings_makes_its_own_row(store):
@@ -421,6 +421,25 @@ def test_robot_model_and_the_il_variants_cameras_are_settings():
     cfg = json.loads(json.dumps(BASE))
     cfg["robot"]["model"]["held_joints"] = {"right_panda_joint1": 0.5}
     cfg["robot"]["camera"]["fov_deg"] = 30
-    assert ("robot.model.held_joints.right_panda_joint1", 0.5) in report._changed(cfg, "robot-s")
-    assert ("robot.camera.fov_deg", 30) in report._changed(cfg, "bc-robot")
-    assert report._changed(cfg, "ee-s") == ()
+    assert ("robot.model.held_joints.right_panda_joint1", 0.5) in cells.settings_off(cfg, "robot-s")
+    assert ("robot.camera.fov_deg", 30) in cells.settings_off(cfg, "bc-robot")
+    assert cells.settings_off(cfg, "ee-s") == ()
+
+
+def test_a_result_is_judged_by_the_cell_it_recorded(store):
+    """A default of its day that today's configuration has moved: the result keeps the cell its evaluation recorded
+    (the recipe's) instead of becoming an experiment of today's defaults; and the converse."""
+    s, ids = store
+    then_default = _results(s, "robot-s", "val", [0.9], [80], controller="qp", skill=ids["policy"], episodes=10,
+                            controller_cfg=dict(omega1=5.0))
+    off_then = _results(s, "robot-s", "val", [0.4], [150], controller="qp", skill=ids["policy"], episodes=10)
+    for rid, settings in ((then_default, []), (off_then, [["controller.omega2", 0.5]])):
+        art = s.resolve("results", rid)
+        info = json.loads(art.file("eval_info.json").read_text())
+        info["cell"] = dict(variant="robot-s", cabinets="default", split="val", robot="mobile_panda",
+                            skill=ids["policy"], settings=settings, seed=0, recipe="quick", train_size=15, split_id=0,
+                            skill_settings=[])
+        (art.path / "eval_info.json").write_text(json.dumps(info))
+    results, _ = report.load_results(s)
+    val = {r.id: r for r in results if r.split == "val"}
+    assert val[then_default].changed == () and val[off_then].changed == (("controller.omega2", 0.5),)

@@ -24,7 +24,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from decoup import config, seeds, threads, variants
+from decoup import cells, config, seeds, threads, variants
 from decoup.artifacts import IL_POLICY, POLICY, PRODUCERS, RESULTS, VISION, ArtifactStore
 from decoup.cost import Cost
 from decoup.errors import UserError
@@ -286,7 +286,8 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir, cost) -
                     track=cfg.controller.track if robot else None,
                     state=cfg.eval.state, split=cfg.cabinets.split, train_size=cfg.cabinets.train_size,
                     split_id=cfg.cabinets.split_id, skill=policy_ref, locked_joints=list(cfg.robot.locked_joints),
-                    aggregated=summary, per_seed=per_seed(episodes, list(cfg.eval.seeds)))
+                    aggregated=summary, per_seed=per_seed(episodes, list(cfg.eval.seeds)),
+                    cell=cells.cell_key(config.to_dict(cfg), store, variant, parents))
         (w.dir / "eval_info.json").write_text(json.dumps(info, indent=2))
         if any(len(t.get("qdot", [])) for t in traces):
             idx = np.concatenate([np.full(len(t["qdot"]), k) for k, t in enumerate(traces)])

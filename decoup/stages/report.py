@@ -10,7 +10,6 @@ command produces them; every number is traced to its artifact.
 from __future__ import annotations
 
 import csv
-import functools
 import json
 import shutil
 import tempfile
@@ -21,13 +20,13 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from decoup import config
-from decoup.artifacts import DATASET, IL_POLICY, POLICY, PRODUCERS, REPORT, RESULTS, VISION, Artifact, ArtifactStore
+from decoup import cells, config
+from decoup.artifacts import POLICY, PRODUCERS, REPORT, RESULTS, Artifact, ArtifactStore
 from decoup.errors import UserError
 from decoup.progress import rate_text
 from decoup.sim.catalog import CABINET_SETS, DEFAULT_SET
 from decoup.stats import mean_ci95, wilson
-from decoup.variants import IL_VARIANTS, ON_ROBOT, TRACKED, TRUE_STATE_SKILL, VARIANTS, VISION_VARIANTS
+from decoup.variants import TRACKED, VARIANTS
 
 KIND = REPORT
 SCHEMA_VERSION = 1
@@ -101,7 +100,8 @@ class Result:
     @property
     def main(self) -> bool:
         """Counts for Tables I/II and Fig. 5: a learned skill, the full robot under the paper's QP controller."""
-        return self.learned and not self.locked and not self.changed and self.robot == _defaults()["robot"]["name"] \
+        default_robot = cells.defaults()["robot"]["name"]
+        return self.learned and not self.locked and not self.changed and self.robot == default_robot \
             and (self.variant not in TRACKED or self.controller == "qp")
 
     @property
@@ -114,201 +114,40 @@ class Result:
         return self.pooled or (self,)
 
 
-# The configuration a trained artifact's training read: the sections of train-rl (SAC-robot's with the controller,
-# which moves its demonstrations) and of train-il. Every key of them off its recipe's value makes another skill: its
-# results are an experiment, shown beside the recipe's trainings, never pooled with them. The exceptions leave the
-# skill as it is or are columns of their own (tests/test_report.py checks that every key is one or the other).
-def training_sections(kind: str) -> tuple[str, ...]:
-    """kind: "skill", "sac-robot" or IL_POLICY."""
-    from decoup.stages.train_rl import ROBOT_TRAINING_KEYS, TRAINING_KEYS
-
-    return {"skill": TRAINING_KEYS, "sac-robot": ROBOT_TRAINING_KEYS, IL_POLICY: ("seed", "il")}[kind]
-
-
-TRAINING_NEUTRAL = {
-    "seed": "the training seed: trainings of one recipe are pooled over it",
-    "device": "where the same computation runs",
-    "cabinets.split": "a skill trains on the train split only (train-rl refuses others)",
-    "cabinets.split_id": "a column of its own", "cabinets.train_size": "a column of its own",
-    "robot.camera": "training renders nothing", "robot.locked_joints": "read by evaluations only",
-    "sim.render_backend": "training renders nothing",
-    "rl.agent": "the variant: the floating gripper's skill or SAC-robot on robot.name (a column)",
-    "rl.eval_every": "progress evaluations", "rl.eval_episodes": "progress evaluations",
-    "rl.checkpoint_every": "how a run is saved", "rl.checkpoint_buffer": "how a run is saved",
-    "rl.buffer_memmap": "where the replay buffer lives, not what it holds",
-    "il.dataset": "an artifact id: its cabinets are the columns", "il.checkpoint_every": "how a run is saved",
-}
-
-
-def _frozen(v):
-    """A setting's value as part of a group key: lists (nested too) as tuples."""
-    return tuple(_frozen(x) for x in v) if isinstance(v, list | tuple) else v
-
-
-def _leaves(node: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in node.items():
-        key = f"{prefix}{k}"
-        out.update(_leaves(v, f"{key}.") if isinstance(v, dict) else {key: v})
-    return out
-
-
-def training_off(cfg: dict, default: dict, sections) -> tuple[tuple[str, object], ...]:
-    """The keys of a training configuration's `sections` whose value differs from the recipe's `default`, less the
-    neutral ones; a key the artifact predates takes the default's value."""
-    want = _leaves({s: default[s] for s in sections if s in default})
-    got = _leaves({s: cfg[s] for s in sections if s in cfg})
-    return tuple((f"skill {k}", _frozen(v)) for k, d in want.items()
-                 if (v := got.get(k, d)) != d and not _neutral(k))
-
-
-def _neutral(key: str) -> bool:
-    return any(key == n or key.startswith(f"{n}.") for n in TRAINING_NEUTRAL)
-
-
-def _vision_settings(store: ArtifactStore, ref: str) -> tuple[tuple[str, object], ...]:
-    """What makes a vision artifact another estimator: its vision settings and those of the collection it learnt
-    from, off their recipe's values (artifact ids and process counts aside)."""
-    art = store.resolve(VISION, ref, verify=False)
-    data = store.resolve(DATASET, art.manifest["parents"]["dataset"], verify=False).manifest["config"]
-    out = []
-    for cfg, section, neutral in ((art.manifest["config"], "vision", ("dataset", "heldout_dataset")),
-                                  (data, "collect", ("workers", "episodes_per_shard"))):
-        default = _defaults(preset=str(cfg.get("preset_name", "")) or None)[section]
-        out += [(f"vision {section}.{k}", _frozen(v))
-                for k, d in default.items() if k not in neutral and (v := cfg.get(section, {}).get(k, d)) != d]
-    return tuple(out)
-
-
-def _trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, int, tuple]:
-    """(training seed, recipe, train_size, split_id, training settings off their recipe's) of a skill artifact; an
-    il-policy's cabinets are its dataset's."""
-    art = store.resolve(kind, ref, verify=False)
-    cfg = art.manifest["config"]
-    cabinets = cfg["cabinets"]
-    recipe = str(cfg.get("preset_name", ""))
-    if kind == IL_POLICY:
-        cabinets = store.resolve(DATASET, art.manifest["parents"]["dataset"],
-                                 verify=False).manifest["config"]["cabinets"]
-        sections, robot = training_sections(IL_POLICY), None
-    else:
-        sac_robot = art.manifest.get("agent", "floating_gripper") != "floating_gripper"
-        sections = training_sections("sac-robot" if sac_robot else "skill")
-        robot = cfg.get("robot", {}).get("name") if sac_robot else None
-    off = training_off(cfg, _defaults(robot, preset=recipe or None), sections)
-    return int(cfg["seed"]), recipe, int(cabinets["train_size"]), int(cabinets["split_id"]), off
-
-
-# Evaluation settings that define an experiment when off their default, and the variants that read them. Every key
-# of the sections an evaluation reads is here or in NEUTRAL (tests/test_report.py checks it).
-SEEING = VISION_VARIANTS + IL_VARIANTS  # the variants that act on the robot's point clouds
-SETTINGS = {"cabinets.scale": VARIANTS, "cabinets.ids": VARIANTS, "cabinets.randomize_scale": VARIANTS,
-            "sim.backend": VARIANTS, "sim.max_episode_steps": VARIANTS, "sim.open_extent": VARIANTS,
-            "controller.lookahead_k": TRACKED, "controller.lookahead_every": TRACKED,
-            "controller.omega1": TRACKED, "controller.omega2": TRACKED,
-            "controller.track": TRACKED, "robot.reference_drive": TRACKED, "robot.base": TRACKED,
-            "robot.arm_vel_limit": ON_ROBOT, "robot.base_vel_limit": ON_ROBOT,
-            "robot.model": ON_ROBOT, **{f"robot.camera.{k}": SEEING for k in
-                                        ("width", "height", "fov_deg", "shader", "position", "draw_robot")},
-            "eval.open_margin": VISION_VARIANTS, "eval.handle_offset": TRUE_STATE_SKILL,
-            "eval.handle_noise": TRUE_STATE_SKILL}
-# Keys a result records as its own columns (variant, skill, seeds, controller, robot, locked joints, cabinets,
-# split) or that leave its episodes as they are (process counts, recordings, the reward's scale): never an
-# experiment.
-NEUTRAL = ("eval.agent", "eval.state", "eval.policy", "eval.vision", "eval.il_policy", "eval.workers",
-           "eval.record", "eval.seeds", "eval.episodes", "controller.kind", "robot.name",
-           "robot.locked_joints", "cabinets.source", "cabinets.catalog", "cabinets.root", "cabinets.split",
-           "cabinets.split_id", "cabinets.train_size", "cabinets.n", "cabinets.family_seed", "sim.render_backend",
-           "sim.num_envs", "sim.reward_mode")
-
-
-@functools.lru_cache(maxsize=8)
-def _defaults(robot: str | None = None, preset: str | None = None) -> dict:
-    """The default configuration; with a robot, that robot's (its file sets its own limits and base); with a preset,
-    that recipe's."""
-    return config.to_dict(config.load([f"robot={robot}"] * bool(robot) + [f"preset={preset}"] * bool(preset)))
-
-
-def _get(cfg: dict, key: str, default=None):
-    node = cfg
-    for part in key.split("."):
-        if not isinstance(node, dict) or part not in node:
-            return default
-        node = node[part]
-    return node
-
-
 def override_text(key: str, value) -> str:
     """An override as a user types it: key=value, lists in brackets."""
     shown = "[" + ",".join(str(v) for v in value) + "]" if isinstance(value, (list, tuple)) else value
     return f"{key}={shown}"
 
 
-def cabinet_set(cfg: dict) -> str:
-    """Which cabinets an evaluation ran on: the procedural catalog's name, or the source (libero, mjcf, partnet)."""
-    c = cfg.get("cabinets", {})
-    source = c.get("source", "procedural")
-    return c.get("catalog", "default") if source == "procedural" else source
 
-
-def _changed(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
-    from decoup.sim import robots
-
-    robot = _get(cfg, "robot.name")
-    default = _defaults(robot if robot in robots.names() else None)
-    out = []
-    if cabinet_set(cfg) not in CABINET_SETS:  # e.g. a generated family or a user's MJCF files: an experiment
-        c = cfg.get("cabinets", {})
-        out.append(("cabinets.source" if c.get("source", "procedural") != "procedural" else "cabinets.catalog",
-                    cabinet_set(cfg)))
-    for key, variants in SETTINGS.items():
-        want = _get(default, key)
-        value = _get(cfg, key, want)
-        if variant not in variants or value == want:
-            continue
-        # A section (robot.model) counts by its keys; values are part of a group key: hashable.
-        pairs = [(f"{key}.{k}", _get(value, k)) for k in {**_leaves(want), **_leaves(value)}] \
-            if isinstance(want, dict) else [(key, value)]
-        out += [(k, _frozen(v)) for k, v in pairs if v != _get(default, k)]
-    return tuple(out)
-
-
-def _result(art: Artifact, trained, seen_by, vision_settings) -> Result:
-    """A results artifact as a Result; `trained(kind, ref)` is `_trained`, `seen_by(vision)` the robot whose clouds
-    trained a vision artifact and `vision_settings(vision)` its `_vision_settings`, all memoized by the caller: many
-    results share one skill and one vision."""
+def _result(art: Artifact, store: ArtifactStore) -> Result:
+    """A results artifact as a Result, grouped by the cell its evaluation recorded (`decoup.cells.cell_key`); for a
+    result that predates the record, the cell as today's defaults judge it."""
     info = json.loads(art.file("eval_info.json").read_text())
-    r = Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
-               split=info["split"], train_size=int(info["train_size"]), split_id=int(info["split_id"]),
-               locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"], skill=info["skill"],
-               changed=_changed(art.manifest.get("config", {}), info["variant"]),
-               cabinets=cabinet_set(art.manifest.get("config", {})),
-               robot=art.manifest.get("config", {}).get("robot", {}).get("name", "mobile_panda"))
-    vision = art.manifest.get("parents", {}).get(VISION)
-    if vision is not None:
-        robot = seen_by(vision)
-        # Ensembles trained on another body's clouds are an experiment beside the robot's own, never pooled with it.
-        other = (("eval.vision", vision),) if robot != r.robot else ()
-        r = replace(r, vision_robot=robot, changed=r.changed + other + vision_settings(vision))
-    if not r.learned:
-        return r
-    kind = IL_POLICY if r.variant in IL_VARIANTS else POLICY
-    seed, recipe, train_size, split_id, off = trained(kind, r.skill)
-    return replace(r, seed=seed, recipe=recipe, train_size=train_size, split_id=split_id, changed=r.changed + off)
+    cfg = art.manifest.get("config", {})
+    cell = info.get("cell") or cells.cell_key(cfg, store, info["variant"], art.manifest.get("parents", {}))
+    robot = cell["robot"]
+    # Ensembles trained on another body's clouds are an experiment beside the robot's own, never pooled with it.
+    other = (("eval.vision", cell["vision"]),) if cell.get("vision") and cell["vision_robot"] != robot else ()
+    changed = tuple(tuple(cells.frozen(p)) for key in ("settings", "vision_settings", "skill_settings")
+                    for p in cell.get(key, ())) + other
+    learned = cell["skill"] != "oracle"
+    return Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
+                  split=info["split"], train_size=int(cell["train_size"] if learned else info["train_size"]),
+                  split_id=int(cell["split_id"] if learned else info["split_id"]),
+                  locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"], skill=info["skill"],
+                  seed=cell.get("seed"), recipe=cell.get("recipe", ""), changed=changed, cabinets=cell["cabinets"],
+                  robot=robot, vision_robot=cell.get("vision_robot"))
 
 
 def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
     """The newest result of each group, and one note per artifact that could not be read."""
-    from decoup.vision import artifact as vision_artifact
-
-    trained = functools.cache(functools.partial(_trained, store))
-    seen_by = functools.cache(functools.partial(vision_artifact.trained_robot, store))
-    vision_settings = functools.cache(functools.partial(_vision_settings, store))
     newest: dict[tuple, Result] = {}
     skipped = []
     for art in store.list(RESULTS):  # oldest first, so a later run replaces an earlier one
         try:
-            r = _result(art, trained, seen_by, vision_settings)
+            r = _result(art, store)
         except (OSError, ValueError, KeyError, TypeError, UserError) as exc:
             skipped.append(f"`{art.id}` ({type(exc).__name__}: {exc})")
             continue
@@ -578,7 +417,7 @@ def _ablation_rows(results: list[Result], prov: Provenance, where: str, keys: li
 def section_ablations(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## Controllers and the constrained robot", ""]
     pool = [r for r in results if r.learned and r.standard and not r.changed and r.variant == "robot-s"
-            and r.robot == _defaults()["robot"]["name"] and r.train_size == 15 and r.split_id == 0]
+            and r.robot == cells.defaults()["robot"]["name"] and r.train_size == 15 and r.split_id == 0]
     free = [r for r in pool if not r.locked]
     order = {c: i for i, c in enumerate(CONTROLLERS)}
     controllers = sorted({r.controller for r in free}, key=lambda c: (order.get(c, len(order)), str(c)))
@@ -618,11 +457,11 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
                    and r.split_id == 0], variant="ee-s", recipe=recipe)
         if ee is not None:
             prov.cite(f"robots, ee-s, {recipe}", ee)
-        cells = sorted({(r.variant, r.robot, r.changed) for r in pool if r.recipe == recipe},
-                       key=lambda c: (c[0], c[1] != _defaults()["robot"]["name"], c[1], c[2]))
-        for variant, robot, changed in cells:
+        rows_of = sorted({(r.variant, r.robot, r.changed) for r in pool if r.recipe == recipe},
+                         key=lambda c: (c[0], c[1] != cells.defaults()["robot"]["name"], c[1], c[2]))
+        for variant, robot, changed in rows_of:
             r = _one(pool, variant=variant, robot=robot, changed=changed, recipe=recipe)
-            base = dict(changed).get("robot.base", _defaults(robot)["robot"]["base"])
+            base = dict(changed).get("robot.base", cells.defaults(robot)["robot"]["base"])
             prov.cite(f"robots, {variant}, {robot}, {base}, {recipe}", r)
             ratio = (f"{_num(r.agg.get('success_rate')) / _num(ee.agg['success_rate']):.2f}"
                      if ee is not None and variant == "robot-s" and _num(ee.agg.get("success_rate")) > 0 else "—")
