@@ -3,7 +3,7 @@ plus physics alone (obs_mode=none, no reward), state with a rendered frame every
 the scripted oracle through the whole-body controller (two worlds, the k-step look-ahead, the QP: the step of
 robot-s, and with the body cameras the step of collect and robot-v).
 
-    .venv/bin/python benchmarks/sim.py [--steps 400] [--camera 64] [--episodes 3] [key=value ...]
+    .venv/bin/python benchmarks/sim.py [--steps 400] [--camera 64] [--episodes 3] [--cases tracked,...] [key=value ...]
 
 Prints a Markdown table (paste into BENCHMARKS.md with the command). Random actions; episodes reset when they
 end, and only steps are timed (a reset rebuilds the scene). The followed-oracle cases time whole episodes on val
@@ -84,13 +84,16 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--camera", type=int, default=64, help="body camera width = height")
     ap.add_argument("--episodes", type=int, default=3, help="timed episodes of each followed-oracle case")
+    ap.add_argument("--cases", default="", help="comma-separated observation modes to run (default: all), e.g. "
+                    + ",".join(sorted({m for _, m, _ in CASES})))
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
+    only = set(filter(None, args.cases.split(",")))
     overrides = [f"robot.camera.width={args.camera}", f"robot.camera.height={args.camera}", *args.overrides]
     cfg = config.load(overrides)
     rows = []
     for agent, mode, what in CASES:
-        if agent == "floating_gripper" and mode == "pointcloud":
+        if agent == "floating_gripper" and mode == "pointcloud" or only and mode not in only:
             continue
         if mode.startswith("tracked"):
             r = measure_tracked(overrides, mode, args.episodes)

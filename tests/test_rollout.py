@@ -54,3 +54,21 @@ def test_sac_robots_demonstrations_move_the_robot_as_the_controller_section_says
     assert default.shape == level.shape
     assert float((default - level).abs().max()) > 0.05
     assert torch.equal(_demo_actions(OMEGAS[0]), default)
+
+
+def test_the_look_ahead_runs_every_nth_step_and_its_answer_holds_between(monkeypatch):
+    from decoup.control.sync import RobotTracker
+    from decoup.rollout import Rollout
+
+    calls = []
+    original = RobotTracker.look_ahead
+    monkeypatch.setattr(RobotTracker, "look_ahead", lambda self, q: calls.append(1) or original(self, q))
+    cfg = config.load(["preset=smoke", "controller.lookahead_every=4", "sim.max_episode_steps=10"])
+    rollout = Rollout(cfg, catalog.select(cfg.cabinets), None, "robot", obs_mode="state")
+    try:
+        res, _ = rollout.episode(3, dict(reconfigure=True, cabinet_index=0))
+        log = rollout.tracker.log
+    finally:
+        rollout.close()
+    assert res["length"] == 10 and len(calls) == 3  # steps 0, 4 and 8
+    assert len(log.z) == 10 and log.z[1:4] == [log.z[0]] * 3 and log.z[5:8] == [log.z[4]] * 3
