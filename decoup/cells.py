@@ -147,7 +147,13 @@ def cabinet_set(cfg: dict) -> str:
     return c.get("catalog", "default") if source == "procedural" else source
 
 
+# What a setting was in results made before its key existed (their configurations lack it): the robot was drawn with
+# its meshes, and the look-ahead ran every step.
+PREDATES = {"robot.camera.draw_robot": "visual", "controller.lookahead_every": 1}
+
+
 def settings_off(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
+    """The evaluation settings of `cfg` that `variant` reads and that differ from the defaults (of its robot)."""
     from decoup.sim import robots
 
     robot = lookup(cfg, "robot.name")
@@ -159,7 +165,7 @@ def settings_off(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
                     cabinet_set(cfg)))
     for key, variants in SETTINGS.items():
         want = lookup(default, key)
-        value = lookup(cfg, key, want)
+        value = lookup(cfg, key, PREDATES.get(key, want))
         if variant not in variants or value == want:
             continue
         # A section (robot.model) counts by its keys; values are part of a group key: hashable.

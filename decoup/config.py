@@ -131,8 +131,9 @@ class ControllerConfig:
     kind: str = option("qp", "qp (the paper) | qp_uniform | ik")
     lookahead_k: int = 10  # steps the skill is rolled ahead to decide the joint weighting
     # Roll ahead every n-th step and keep its answer (z) in between: the roll-out is k floating steps, most of a
-    # robot step's cost; 1 = every step (the paper).
-    lookahead_every: int = 1
+    # robot step's cost. 1 = every step (the paper, preset=paper). 5 chosen on val: robot-s 33 / 36 either way, 3.9x
+    # faster robot steps (BENCHMARKS.md, "The robot following the skill").
+    lookahead_every: int = 5
     omega1: float = 20.0  # the weight of the joints that should not move (the base when the arm alone reaches)
     omega2: float = 0.1  # the weight of the joints that should
     # The hand pose the robot tracks each step: commanded (where the skill's step drives the floating hand) or

@@ -443,3 +443,10 @@ def test_a_result_is_judged_by_the_cell_it_recorded(store):
     results, _ = report.load_results(s)
     val = {r.id: r for r in results if r.split == "val"}
     assert val[then_default].changed == () and val[off_then].changed == (("controller.omega2", 0.5),)
+
+
+def test_a_result_older_than_a_key_keeps_the_value_it_ran_with():
+    cfg = json.loads(json.dumps(config.to_dict(config.load([]))))
+    del cfg["robot"]["camera"]["draw_robot"], cfg["controller"]["lookahead_every"]
+    assert ("robot.camera.draw_robot", "visual") in cells.settings_off(cfg, "robot-v")
+    assert ("controller.lookahead_every", 1) in cells.settings_off(cfg, "robot-s")  # the default is another

@@ -16,6 +16,8 @@ rl:
   demo_episodes: 0
   relative_features: false
   critic_layer_norm: false
+controller:
+  lookahead_every: 1   # the paper's look-ahead, every step
 eval:
   episodes: 100
   seeds: [0, 1, 2]
