@@ -65,13 +65,19 @@ def training_neutral(key: str) -> bool:
     return any(key == n or key.startswith(f"{n}.") for n in TRAINING_NEUTRAL)
 
 
+def _parent(art, kind: str):
+    """An artifact's parent of `kind`, from the outputs folder the artifact itself is in (which may be another than
+    the one of the stage asking: a policy or vision artifact given by path)."""
+    return ArtifactStore(art.path.parent.parent).resolve(kind, art.manifest["parents"][kind], verify=False)
+
+
 # Memoized: many results share one skill and one vision artifact, and an artifact never changes once published.
 @functools.lru_cache(maxsize=4096)
 def vision_settings(store: ArtifactStore, ref: str) -> tuple[tuple[str, object], ...]:
     """What makes a vision artifact another estimator: its vision settings and those of the collection it learnt
-    from, off their recipe's values (artifact ids and process counts aside)."""
+    from, off their recipe's values (artifact ids and process counts aside). `ref`: an id in `store` or a path."""
     art = store.resolve(VISION, ref, verify=False)
-    data = store.resolve(DATASET, art.manifest["parents"]["dataset"], verify=False).manifest["config"]
+    data = _parent(art, DATASET).manifest["config"]
     out = []
     for cfg, section, neutral in ((art.manifest["config"], "vision", ("dataset", "heldout_dataset")),
                                   (data, "collect", ("workers", "episodes_per_shard"))):
@@ -90,8 +96,7 @@ def trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, i
     cabinets = cfg["cabinets"]
     recipe = str(cfg.get("preset_name", ""))
     if kind == IL_POLICY:
-        cabinets = store.resolve(DATASET, art.manifest["parents"]["dataset"],
-                                 verify=False).manifest["config"]["cabinets"]
+        cabinets = _parent(art, DATASET).manifest["config"]["cabinets"]
         sections, robot = training_sections(IL_POLICY), None
     else:
         sac_robot = art.manifest.get("agent", "floating_gripper") != "floating_gripper"
@@ -175,26 +180,27 @@ def settings_off(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
     return tuple(out)
 
 
-def cell_key(cfg: dict, store: ArtifactStore, variant: str, parents: dict) -> dict:
+def cell_key(cfg: dict, store: ArtifactStore, variant: str, parents: dict, refs: dict | None = None) -> dict:
     """The cell an evaluation measures, judged by the defaults of the decoup that ran it: its variant, cabinets,
     split and robot; the skill (or IL policy) with its training seed, recipe, training cabinets and training settings
     off that recipe; the vision artifact with the robot whose clouds it learnt from and its settings; and the
-    evaluation's own settings off their defaults. `decoup eval` records it; the report groups by it."""
+    evaluation's own settings off their defaults. `decoup eval` records it; the report groups by it. `parents`: the
+    artifact ids by kind; `refs`: where to find them when not in `store` (paths), by kind."""
+    refs = parents | (refs or {})
     skill = parents.get(IL_POLICY) or parents.get(POLICY)
     key = dict(variant=variant, cabinets=cabinet_set(cfg), split=cfg["cabinets"]["split"],
                robot=cfg["robot"]["name"], skill=skill or "oracle", settings=settings_off(cfg, variant))
     if skill:
         kind = IL_POLICY if IL_POLICY in parents else POLICY
-        seed, recipe, train_size, split_id, off = trained(store, kind, skill)
+        seed, recipe, train_size, split_id, off = trained(store, kind, refs[kind])
         key.update(seed=seed, recipe=recipe, train_size=train_size, split_id=split_id, skill_settings=off)
     if VISION in parents:
-        key.update(vision=parents[VISION], vision_robot=_trained_robot(store, parents[VISION]),
-                   vision_settings=vision_settings(store, parents[VISION]))
+        key.update(vision=parents[VISION], vision_robot=_trained_robot(store, refs[VISION]),
+                   vision_settings=vision_settings(store, refs[VISION]))
     return key
 
 
 @functools.lru_cache(maxsize=4096)
 def _trained_robot(store: ArtifactStore, ref: str) -> str:
-    from decoup.vision.artifact import trained_robot
-
-    return trained_robot(store, ref)
+    """The robot whose point clouds trained a vision artifact's ensembles (its dataset's robot.name)."""
+    return _parent(store.resolve(VISION, ref, verify=False), DATASET).manifest["config"]["robot"]["name"]

@@ -269,6 +269,13 @@ def run(cfg) -> int:
     return _publish(cfg, store, variant, policy_ref, episodes, [results[j][1] for j in jobs], rec_dir, cost)
 
 
+def _paths(cfg) -> dict[str, str]:
+    """The artifacts this evaluation reads that were given by path (they may live in another outputs folder)."""
+    given = {IL_POLICY: cfg.eval.il_policy, POLICY: cfg.eval.policy if not cfg.eval.il_policy else "",
+             VISION: cfg.eval.vision if cfg.eval.state == "vision" else ""}
+    return {kind: ref for kind, ref in given.items() if ref and Path(ref).is_dir()}
+
+
 def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir, cost) -> int:
     import shutil
 
@@ -287,7 +294,7 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir, cost) -
                     state=cfg.eval.state, split=cfg.cabinets.split, train_size=cfg.cabinets.train_size,
                     split_id=cfg.cabinets.split_id, skill=policy_ref, locked_joints=list(cfg.robot.locked_joints),
                     aggregated=summary, per_seed=per_seed(episodes, list(cfg.eval.seeds)),
-                    cell=cells.cell_key(config.to_dict(cfg), store, variant, parents))
+                    cell=cells.cell_key(config.to_dict(cfg), store, variant, parents, _paths(cfg)))
         (w.dir / "eval_info.json").write_text(json.dumps(info, indent=2))
         if any(len(t.get("qdot", [])) for t in traces):
             idx = np.concatenate([np.full(len(t["qdot"]), k) for k, t in enumerate(traces)])

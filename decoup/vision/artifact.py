@@ -4,7 +4,7 @@ manifest records the state layout it predicts, the ensembles' names and the open
 
 from __future__ import annotations
 
-from decoup.artifacts import DATASET, VISION, ArtifactStore
+from decoup.artifacts import VISION, ArtifactStore
 from decoup.sim.state import LAYOUT
 from decoup.vision.pointnet import Ensemble
 
@@ -24,12 +24,6 @@ def estimator(store: ArtifactStore, ref: str = "latest", open_margin: float = 0.
 
     art = resolve(store, ref, LAYOUT.version)
     return StateEstimator(_load(art), open_axis=art.manifest.get("open_axis"), open_margin=open_margin)
-
-
-def trained_robot(store: ArtifactStore, ref: str) -> str:
-    """The robot whose point clouds trained the ensembles (its dataset's robot.name): ensembles see one body."""
-    art = store.resolve(KIND, ref, verify=False)
-    return store.resolve(DATASET, art.manifest["parents"]["dataset"], verify=False).manifest["config"]["robot"]["name"]
 
 
 def resolve(store: ArtifactStore, ref: str, layout: str = LAYOUT.version):
