@@ -6,6 +6,7 @@ import pytest
 import yaml
 
 from tests.conftest import assert_user_error, run_cli, run_main
+from tests.test_pipeline import ARGS as PIPELINE
 
 
 def test_help_lists_commands():
@@ -219,3 +220,13 @@ def test_a_stop_that_surfaces_as_another_exception_ends_with_the_one_line(tmp_pa
     proc = run_main("report", f"outputs_dir={tmp_path}")
     assert proc.returncode == 130 and proc.stderr.startswith("decoup: interrupted; nothing of this run was published")
     assert signal.getsignal(signal.SIGTERM) is not cli._interrupt  # the caller's handler is back
+
+
+def test_pipeline_check_lists_every_step_before_any_is_run(tmp_path):
+    plan = run_cli(*PIPELINE, f"outputs_dir={tmp_path / 'out'}", "--check")
+    assert plan.returncode == 0, plan.stderr[-2000:]
+    assert "pipeline: 8 steps to run, 0 up to date (nothing was run)" in plan.stdout
+    assert "[pipeline] train-vision: to run (after collect, collect (val cabinets))" in plan.stderr
+    assert "[pipeline] eval robot-v test (ood): to run (after train-rl, train-vision)" in plan.stderr
+    assert not (tmp_path / "out").exists()
+

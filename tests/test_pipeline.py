@@ -50,6 +50,13 @@ def test_pipeline_resumes_after_a_kill_and_skips_what_is_up_to_date(tmp_path):
     assert third.returncode == 0 and "pipeline: 0 steps run, 8 up to date" in third.stdout
     assert len(ArtifactStore(tmp_path).list("results")) == 4
 
+    # --check tells what a run would do, and runs nothing: another evaluation setting redoes the evaluations only
+    plan = run_cli(*ARGS, "eval.episodes=2", f"outputs_dir={tmp_path}", "--check")
+    assert plan.returncode == 0 and "pipeline: 4 steps to run, 4 up to date (nothing was run)" in plan.stdout
+    assert f"[pipeline] train-rl: up to date (policy/{policy})" in plan.stderr
+    assert "[pipeline] eval robot-v test: to run" in plan.stderr
+    assert len(ArtifactStore(tmp_path).list("results")) == 4
+
 
 def _assert_nothing_trained_on_held_out_cabinets(store):
     """Every model the pipeline trained records the cabinets it learned from: train ones only. Its held-out vision

@@ -117,6 +117,8 @@ def stage(name: str) -> Callable:
         config.check_outputs_dir(cfg, need, f"decoup {args.command}")
         if args.check:
             module.check(cfg)
+            if hasattr(module, "plan"):  # the pipeline: its steps, done or to run
+                module.plan(cfg)
             command = " ".join(filter(None, (args.command, getattr(args, "subcommand", None))))
             print(f"decoup {command}: ready (configuration, inputs and outputs_dir checked; nothing was run)")
             return 0

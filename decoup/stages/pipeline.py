@@ -60,9 +60,15 @@ def step_key(cfg, step: Step) -> str:
     return config.digest(dict(step=step.module, config=sections, parents=step.parents), 16)
 
 
+PENDING = "<pending: "  # a dry run's stand-in for the artifact a step not yet run would make
+
+
 class Pipeline:
-    def __init__(self, cfg):
-        self.cfg = cfg
+    """Runs steps, skipping those already done; `dry`: runs nothing, only tells which steps are done and which
+    would run (a step after one that would run would run too)."""
+
+    def __init__(self, cfg, dry: bool = False):
+        self.cfg, self.dry = cfg, dry
         self.store = ArtifactStore(config.outputs_dir(cfg))
         self.ledger = self.store.root / "pipeline" / "steps"
         self.console = Console(stderr=True)
@@ -82,12 +88,18 @@ class Pipeline:
         return art_id
 
     def run(self, step: Step) -> str:
-        entry = self.entry(step)
-        art_id = self.done(entry, step)
+        waits = [p for p in step.parents.values() if str(p).startswith(PENDING)]
+        art_id = None if waits else self.done(self.entry(step), step)
         if art_id is not None:
             self.console.print(f"[pipeline] {step.name}: up to date ({step.kind}/{art_id})", markup=False)
             self.skipped.append(step.name)
             return art_id
+        if self.dry:
+            after = f" (after {', '.join(p[len(PENDING):-1] for p in waits)})" if waits else ""
+            self.console.print(f"[pipeline] {step.name}: to run{after}", markup=False)
+            self.ran.append(step.name)
+            return f"{PENDING}{step.name}>"
+        entry = self.entry(step)
         self.console.print(f"[pipeline] {step.name}: running", markup=False)
         before = {a.id for a in self.store.list(step.kind)}
         cfg = derive(self.cfg, step.overrides | {"resume": True})
@@ -145,9 +157,14 @@ def disk_needed(cfg) -> int:
     return agents * train_rl.disk_needed(cfg) + collect.disk_needed(cfg) + collect.disk_needed(heldout)
 
 
-def run(cfg) -> int:
+def plan(cfg) -> int:
+    """`decoup pipeline --check`: each step, whether it is up to date or would run; nothing is run or written."""
+    return run(cfg, dry=True)
+
+
+def run(cfg, dry: bool = False) -> int:
     check(cfg)
-    p = Pipeline(cfg)
+    p = Pipeline(cfg, dry)
     variants = [variant_registry.get(v) for v in cfg.pipeline.variants]
     acting = {v.policy for v in variants}
     train = dict(**{"cabinets.split": "train"})
@@ -194,6 +211,9 @@ def run(cfg) -> int:
                 over["eval.vision"] = vision
                 parents[VISION] = vision
             p.run(Step(f"eval {variant.name} {where}", "evaluate", RESULTS, EVAL, over, parents))
+    if dry:
+        Console().print(f"pipeline: {len(p.ran)} steps to run, {len(p.skipped)} up to date (nothing was run)")
+        return 0
     if cfg.pipeline.report:
         importlib.import_module("decoup.stages.report").run(cfg)
     Console().print(f"pipeline: {len(p.ran)} steps run, {len(p.skipped)} up to date")
