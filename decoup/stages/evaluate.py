@@ -96,6 +96,16 @@ def variant_name(cfg, policy_agent: str, il_algo: str | None = None) -> str:
     return variants.identify(cfg.eval.agent, cfg.eval.state, acting, il_algo or "").name
 
 
+def _upstream(cfg) -> dict[str, str]:
+    """The artifacts this evaluation reads, by kind, as configured (run id, path or latest)."""
+    upstream = {VISION: cfg.eval.vision} if cfg.eval.state == "vision" else {}
+    if cfg.eval.il_policy:
+        upstream[IL_POLICY] = cfg.eval.il_policy
+    elif cfg.eval.policy != "oracle":
+        upstream[POLICY] = cfg.eval.policy
+    return upstream
+
+
 def check(cfg, store: ArtifactStore | None = None) -> tuple[str, str]:
     """Everything that can fail before the simulation starts: (variant, skill reference)."""
     store = store or ArtifactStore(config.outputs_dir(cfg))
@@ -106,12 +116,7 @@ def check(cfg, store: ArtifactStore | None = None) -> tuple[str, str]:
                         "use them with eval.state=truth and a floating-gripper policy (the oracle reads the simulator)")
     if cfg.eval.agent == "ee" and cfg.robot.locked_joints:
         raise UserError("robot.locked_joints needs eval.agent=robot", "drop robot.locked_joints or use --agent robot")
-    upstream = {VISION: cfg.eval.vision} if cfg.eval.state == "vision" else {}
-    if cfg.eval.il_policy:
-        upstream[IL_POLICY] = cfg.eval.il_policy
-    elif cfg.eval.policy != "oracle":
-        upstream[POLICY] = cfg.eval.policy
-    check_unseen(cfg, store, upstream)
+    check_unseen(cfg, store, _upstream(cfg))
     pol, ref, agent = _load_policy(cfg, store)
     if moved and agent != FLOATING:
         raise UserError("eval.handle_offset and eval.handle_noise are for the decoupled skill (ee-s, robot-s)",
@@ -269,13 +274,6 @@ def run(cfg) -> int:
     return _publish(cfg, store, variant, policy_ref, episodes, [results[j][1] for j in jobs], rec_dir, cost)
 
 
-def _paths(cfg) -> dict[str, str]:
-    """The artifacts this evaluation reads that were given by path (they may live in another outputs folder)."""
-    given = {IL_POLICY: cfg.eval.il_policy, POLICY: cfg.eval.policy if not cfg.eval.il_policy else "",
-             VISION: cfg.eval.vision if cfg.eval.state == "vision" else ""}
-    return {kind: ref for kind, ref in given.items() if ref and Path(ref).is_dir()}
-
-
 def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir, cost) -> int:
     import shutil
 
@@ -294,7 +292,9 @@ def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir, cost) -
                     state=cfg.eval.state, split=cfg.cabinets.split, train_size=cfg.cabinets.train_size,
                     split_id=cfg.cabinets.split_id, skill=policy_ref, locked_joints=list(cfg.robot.locked_joints),
                     aggregated=summary, per_seed=per_seed(episodes, list(cfg.eval.seeds)),
-                    cell=cells.cell_key(config.to_dict(cfg), store, variant, parents, _paths(cfg)))
+                    cell=cells.cell_key(config.to_dict(cfg), store, variant, parents,
+                                        # those given by path may live in another outputs folder
+                                        {k: ref for k, ref in _upstream(cfg).items() if Path(ref).is_dir()}))
         (w.dir / "eval_info.json").write_text(json.dumps(info, indent=2))
         if any(len(t.get("qdot", [])) for t in traces):
             idx = np.concatenate([np.full(len(t["qdot"]), k) for k, t in enumerate(traces)])
