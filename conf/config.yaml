@@ -6,4 +6,5 @@ defaults:
   - robot: mobile_panda
   - sim: cpu
   - preset: quick   # smoke (seconds, tests) | quick (the embedded default main job) | paper (the paper's budgets)
+  - experiment: default   # what `decoup pipeline` runs: default | table_i | table_ii | fig5 | robots (conf/experiment/)
   - _self_

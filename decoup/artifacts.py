@@ -165,6 +165,9 @@ class ArtifactWriter:
     cost: Any = None  # the stage's decoup.cost.Cost: its summary, taken at publication, is the manifest's `cost`
 
 
+PUBLISHED: list[tuple[str, str]] = []  # (kind, id) of each artifact this process published, in order
+
+
 class ArtifactStore:
     def __init__(self, root: Path | str):
         self.root = Path(root)
@@ -206,6 +209,7 @@ class ArtifactStore:
             }
             write_manifest(tmp, manifest)
             os.rename(tmp, final)  # atomic on one filesystem: the artifact appears whole or not at all
+            PUBLISHED.append((kind, run_id))
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise

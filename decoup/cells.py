@@ -129,6 +129,11 @@ NEUTRAL = ("eval.agent", "eval.state", "eval.policy", "eval.vision", "eval.il_po
            "sim.num_envs", "sim.reward_mode")
 
 
+def reading(key: str) -> tuple[str, ...]:
+    """The variants an evaluation setting (a dotted key, or one inside a section of SETTINGS) matters to."""
+    return next((v for k, v in SETTINGS.items() if key == k or key.startswith(f"{k}.")), ())
+
+
 @functools.lru_cache(maxsize=8)
 def defaults(robot: str | None = None, preset: str | None = None) -> dict:
     """The default configuration; with a robot, that robot's (its file sets its own limits and base); with a preset,

@@ -13,6 +13,7 @@ import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -299,21 +300,63 @@ class ILConfig:
 
 
 @dataclass
+class CabinetSetConfig:
+    """A column of an experiment: the cabinets an evaluation runs on, and its episodes."""
+
+    split: str = "test"
+    cabinets: dict[str, Any] = field(default_factory=dict)  # further cabinets.* settings, e.g. {catalog: ood}
+    episodes: int = 0  # per eval seed; 0: eval.episodes
+    seeds: list[int] = field(default_factory=list)  # eval seeds; empty: eval.seeds
+
+
+def _cabinet_sets() -> dict:
+    return dict(train=CabinetSetConfig(split="train"), val=CabinetSetConfig(split="val"),
+                test=CabinetSetConfig(), ood=CabinetSetConfig(cabinets=dict(catalog="ood")),
+                # LIBERO's cabinets where the [libero] extra is installed; skipped with a note otherwise
+                libero=CabinetSetConfig(cabinets=dict(source="libero")))
+
+
+@dataclass
+class SlurmConfig:
+    """pipeline.launcher=slurm: the sbatch settings of every step's job (submitit's SlurmExecutor); a job asks for
+    as many CPUs as the step runs processes."""
+
+    partition: str = ""  # empty: the cluster's default
+    time: int = 600  # minutes a job may run (a training longer than that resumes in the next pipeline run)
+    mem: str = "16GB"
+    account: str = ""
+    qos: str = ""
+    setup: list[str] = field(default_factory=list)  # shell lines before the step, e.g. ["source .venv/bin/activate"]
+
+
+@dataclass
 class PipelineConfig:
-    """`decoup pipeline`: train-rl -> collect -> train-vision -> eval -> report, skipping up-to-date steps."""
+    """`decoup pipeline`: an experiment's cells (variants x columns x trainings [x robots]), each step skipped when
+    it is up to date. The experiment files (conf/experiment/) set these keys."""
 
     variants: list[str] = field(default_factory=lambda: ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot"])
-    splits: list[str] = field(default_factory=lambda: ["train", "test"])
-    # Further unseen cabinets, test split only: the out-of-distribution family, and LIBERO's cabinets where the
-    # [libero] extra is installed (skipped with a note otherwise).
-    cabinet_sets: list[str] = field(default_factory=lambda: ["ood", "libero"])
+    columns: list[str] = option(factory=lambda: ["train", "test", "ood", "libero"],
+                                help="the cabinet sets each variant is evaluated on (names in pipeline.sets)")
+    sets: dict[str, CabinetSetConfig] = field(default_factory=_cabinet_sets)
+    trainings: list[int] = option(factory=lambda: [0], help="training seeds of the skill and of SAC-robot")
+    il_trainings: list[int] = field(default_factory=lambda: [0])  # training seeds of BC-robot and BCQ-robot
+    # The robots the on-robot variants run on (empty: robot.name), each by its file conf/robot/<name>.yaml; the skill
+    # trains once, SAC-robot and the vision ensembles once per robot.
+    robots: list[str] = field(default_factory=list)
+    # Settings each given a copy of the whole experiment, one per combination of values (trainings included), e.g.
+    # {cabinets.train_size: [5, 10, 15]} (Fig. 5) or {cabinets.split_id: [1, 2, 3]} (Table II).
+    grid: dict[str, Any] = field(default_factory=dict)
     heldout_episodes: int = 10  # episodes collected on the val cabinets for the vision metrics (0: none)
+    workers: int = option(0, "steps run at once, each counted by its own processes (0: one per CPU core)")
+    launcher: str = option("local", "local (processes on this machine) | slurm (each step a job, submitit)")
+    slurm: SlurmConfig = field(default_factory=SlurmConfig)
     report: bool = True  # end with `decoup report` (a sweep writes one report after its last job)
 
 
 @dataclass
 class Config:
     preset_name: str = "quick"
+    experiment_name: str = "default"  # conf/experiment/<name>.yaml: what `decoup pipeline` runs
     outputs_dir: str = option("outputs", "where artifacts are written (default outputs/)")
     seed: int = option(0, "random seed")
     device: str = option("auto", "auto | cpu | cuda")
@@ -554,9 +597,7 @@ def validate(cfg: DictConfig) -> None:
     if bad or not cfg.pipeline.variants:
         raise UserError(f"bad value for 'pipeline.variants': {bad[0] if bad else 'empty'}",
                         f"use some of {', '.join(VARIANTS)}")
-    if not cfg.pipeline.splits or any(s not in ("train", "val", "test") for s in cfg.pipeline.splits):
-        raise UserError(f"bad value for 'pipeline.splits': {list(cfg.pipeline.splits)}",
-                        "use some of train, val, test, e.g. [train,test]")
+    _validate_pipeline(cfg.pipeline)
     for key in ("seed", "eval.seeds"):
         values = OmegaConf.select(cfg, key)
         bad = [v for v in (values if key == "eval.seeds" else [values]) if not 0 <= v <= seeds.MAX_SEED]
@@ -579,6 +620,39 @@ def validate(cfg: DictConfig) -> None:
     if len(cfg.robot.camera.position) != 3:
         raise UserError(f"bad value for 'robot.camera.position': {list(cfg.robot.camera.position)}",
                         "give x, y, z on the camera mount in metres, e.g. robot.camera.position=[-0.1,0,1.5]")
+
+
+def _validate_pipeline(p) -> None:
+    bad = [c for c in p.columns if c not in p.sets]
+    if bad or not p.columns:
+        raise UserError(f"bad value for 'pipeline.columns': {bad[0] if bad else 'empty'}",
+                        f"use some of {', '.join(p.sets)} (the sets of pipeline.sets)")
+    for name, s in p.sets.items():
+        if s.split not in ("train", "val", "test"):
+            raise UserError(f"bad value for 'pipeline.sets.{name}.split': {s.split}", "use train, val or test")
+        if s.episodes < 0 or s.episodes > seeds.EPISODES_PER_SEED:
+            raise UserError(f"bad value for 'pipeline.sets.{name}.episodes': {s.episodes}",
+                            f"use 1 to {seeds.EPISODES_PER_SEED} episodes per seed (0: eval.episodes)")
+        unknown = [k for k in s.cabinets if k not in CabinetsConfig.__dataclass_fields__]
+        if unknown:
+            raise UserError(f"unknown key 'pipeline.sets.{name}.cabinets.{unknown[0]}'",
+                            "use keys of the cabinets section (decoup config show)")
+    for key in ("trainings", "il_trainings"):
+        values = list(p[key])
+        if not values or len(set(values)) != len(values) or not all(0 <= v <= seeds.MAX_SEED for v in values):
+            raise UserError(f"bad value for 'pipeline.{key}': {values}",
+                            f"give distinct training seeds from 0 to {seeds.MAX_SEED}, e.g. pipeline.{key}=[0,1,2]")
+    if p.workers < 0:
+        raise UserError(f"bad value for 'pipeline.workers': {p.workers}", "use 1 or more (0: one per CPU core)")
+    if p.launcher not in ("local", "slurm"):
+        raise UserError(f"bad value for 'pipeline.launcher': {p.launcher}", "use local or slurm")
+    if p.robots:
+        from decoup.sim import robots
+
+        bad = [r for r in p.robots if r not in robots.names()]
+        if bad:
+            raise UserError(f"unknown robot '{bad[0]}' in pipeline.robots",
+                            f"use some of {', '.join(robots.names())} (the files in conf/robot/)")
 
 
 def to_yaml(cfg: DictConfig) -> str:

@@ -1,26 +1,16 @@
-"""`decoup sweep`: hydra multirun jobs, each one `decoup pipeline` for its configuration (conf/sweep.yaml).
-
-Every combination is checked before anything is launched, so a bad key fails in one line instead of in N jobs.
-The jobs share outputs_dir (artifacts have unique ids; each job's finished steps are in the pipeline ledger), and
-one report gathers them after the last job.
+"""`decoup sweep a=1,2 b=x,y`: the pipeline over a grid, written as hydra's sweep syntax. Each swept key becomes one
+of pipeline.grid's (a swept `seed` becomes pipeline.trainings); the pipeline then schedules every point's steps on
+its slots (or as SLURM jobs, pipeline.launcher=slurm) and writes one report. Variants default to ee-s here.
 """
 
 from __future__ import annotations
 
-import itertools
-import sys
-
-import hydra
-from omegaconf import DictConfig
-
 from decoup import config
 from decoup.errors import UserError
 
-HYDRA_PREFIXES = ("hydra/", "hydra.", "+hydra", "~hydra")
 
-
-def combinations(overrides: list[str]) -> list[list[str]]:
-    """The job overrides a sweep expands to (hydra's own override grammar: a=1,2 b=range(3) ...)."""
+def pipeline_overrides(overrides: list[str]) -> list[str]:
+    """The pipeline overrides a sweep stands for (hydra's override grammar: a=1,2 b=range(3) ...)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
@@ -28,36 +18,21 @@ def combinations(overrides: list[str]) -> list[list[str]]:
         parsed = OverridesParser.create().parse_overrides(overrides)
     except HydraException as exc:
         raise UserError(f"bad sweep override: {str(exc).splitlines()[0]}", "write key=v1,v2 (hydra syntax)") from None
-    axes = []
-    for ov in parsed:
-        key = ov.get_key_element()
-        values = list(ov.sweep_string_iterator()) if ov.is_sweep_override() else [ov.get_value_element_as_str()]
-        axes.append([f"{key}={v}" for v in values])
-    return [list(c) for c in itertools.product(*axes)]
-
-
-@hydra.main(config_path=str(config.CONF_DIR), config_name="sweep", version_base="1.3")
-def _job(cfg: DictConfig) -> int:
-    import multiprocessing
-
-    from decoup.stages import pipeline
-
-    # joblib's loky workers mark their start method "loky", which the stages' own spawn-started worker processes
-    # would try (and fail) to reuse.
-    multiprocessing.set_start_method("spawn", force=True)
-    config.validate(cfg)
-    return pipeline.run(cfg)
+    out = []
+    for ov, text in zip(parsed, overrides):
+        if not ov.is_sweep_override():
+            out.append(text)
+            continue
+        key, values = ov.get_key_element(), ",".join(ov.sweep_string_iterator())
+        out.append(f"pipeline.trainings=[{values}]" if key == "seed" else f"+pipeline.grid.{key}=[{values}]")
+    if not any(o.startswith("pipeline.variants=") for o in out):
+        out.append("pipeline.variants=[ee-s]")
+    return out
 
 
 def run(overrides: list[str]) -> int:
-    job_overrides = [o for o in overrides if not o.startswith(HYDRA_PREFIXES)]
-    cfgs = [config.load(["pipeline.report=false", *combo]) for combo in combinations(job_overrides)]
-    config._register_schema()
-    argv, sys.argv = sys.argv, ["decoup sweep", "--multirun", *overrides]
-    try:
-        _job()
-    finally:
-        sys.argv = argv
-    from decoup.stages import report
+    from decoup.stages import pipeline
 
-    return report.run(cfgs[0])
+    cfg = config.load(pipeline_overrides(overrides))
+    config.check_outputs_dir(cfg, pipeline.disk_needed(cfg), "decoup sweep")
+    return pipeline.run(cfg)

@@ -227,6 +227,6 @@ def test_pipeline_check_lists_every_step_before_any_is_run(tmp_path):
     assert plan.returncode == 0, plan.stderr[-2000:]
     assert "pipeline: 8 steps to run, 0 up to date (nothing was run)" in plan.stdout
     assert "[pipeline] train-vision: to run (after collect, collect (val cabinets))" in plan.stderr
-    assert "[pipeline] eval robot-v test (ood): to run (after train-rl, train-vision)" in plan.stderr
+    assert "[pipeline] eval robot-v ood: to run (after train-rl, train-vision)" in plan.stderr
     assert not (tmp_path / "out").exists()
 

@@ -450,3 +450,19 @@ def test_a_result_older_than_a_key_keeps_the_value_it_ran_with():
     del cfg["robot"]["camera"]["draw_robot"], cfg["controller"]["lookahead_every"]
     assert ("robot.camera.draw_robot", "visual") in cells.settings_off(cfg, "robot-v")
     assert ("controller.lookahead_every", 1) in cells.settings_off(cfg, "robot-s")  # the default is another
+
+
+def test_settings_the_report_is_given_are_its_recipe(tmp_path):
+    """Results made with a setting off today's default are an experiment; a report given that setting (an
+    experiment file's, or its command line's) reports them as its recipe's cells, and today's as the experiment."""
+    s = ArtifactStore(tmp_path)
+    skill = _policy(s, "floating_gripper")
+    _results(s, "robot-s", "test", [0.5], [90], controller="qp", skill=skill, episodes=10)
+    _results(s, "robot-s", "test", [0.1], [190], controller="qp", skill=skill, episodes=10, track="reached")
+    cfg = config.load(["controller.track=reached"])
+    assert report.recipe_of(cfg) == {"controller.track": "reached"} and report.recipe_of(config.load([])) == {}
+    results, _ = report.load_results(s, recipe=report.recipe_of(cfg))
+    cell = report._one(results, variant="robot-s", split="test", changed=())
+    assert cell.agg["success_rate"] == 0.1
+    today = report._one(results, variant="robot-s", split="test", changed=(("controller.track", "commanded"),))
+    assert today.agg["success_rate"] == 0.5  # today's default, off the recipe: an experiment

@@ -304,20 +304,26 @@ def build_parser() -> argparse.ArgumentParser:
                  "Collect the newest 'results' artifact of each configuration and the newest policy of each agent "
                  "into report.md: Table I (beside the paper's numbers), learning curves (Fig. 4), training-set size "
                  "(Fig. 5), random splits (Table II), controller and locked-joint ablations, joint velocities "
-                 "(Fig. 6), and the artifact id behind every number; a 'report' artifact.", COMMON_FLAGS,
+                 "(Fig. 6), and the artifact id behind every number; a 'report' artifact. experiment=<name>: only the "
+                 "results that experiment's pipeline filled its cells with.", COMMON_FLAGS,
                  stage("report"))
-    _add_command(sub, "pipeline", "the whole experiment: train-rl, collect, train-vision, eval, report (resumable)",
-                 "Run train-rl (floating gripper, and SAC-robot when pipeline.variants has it), collect (train and "
-                 "val cabinets), train-vision, eval of every variant in pipeline.variants on every split in "
-                 "pipeline.splits, and report. A step whose configuration and inputs are unchanged since it last "
-                 "finished is skipped; a killed run re-run with the same command continues where it stopped.",
-                 COMMON_FLAGS + CABINET_FLAGS[1:3], stage("pipeline"))
-    sweep = sub.add_parser("sweep", help="hydra multirun: one pipeline job per combination, then one report",
-                           description="Run `decoup pipeline` for every combination of comma-separated override "
-                                       "values (hydra multirun, conf/sweep.yaml: variants [ee-s] unless overridden), "
-                                       "on local processes (hydra-joblib-launcher) or SLURM "
-                                       "(hydra/launcher=submitit_slurm), then write one report over all jobs.",
-                           epilog="e.g. decoup sweep cabinets.train_size=5,10,15 seed=0,1,2  (Fig. 5)\n"
+    _add_command(sub, "pipeline", "an experiment's cells: train-rl, collect, train-vision, eval, report (resumable)",
+                 "Run an experiment (experiment=<name>: conf/experiment/<name>.yaml; default: the main job): its "
+                 "trainings (the skill, SAC-robot, BC/BCQ), collections, vision ensembles and one evaluation per cell "
+                 "(variant x column x training seed [x robot] [x grid point]), then report. Steps whose inputs are "
+                 "ready run side by side (pipeline.workers slots; 0: one per core), or as SLURM jobs "
+                 "(pipeline.launcher=slurm). A step whose configuration and inputs are unchanged since it last "
+                 "finished is skipped; a killed run re-run with the same command continues where it stopped. "
+                 "--check lists the cells and steps, done or to run. Experiments: default, table_i, table_ii, fig5, "
+                 "robots.", COMMON_FLAGS + CABINET_FLAGS[1:3], stage("pipeline"))
+    sweep = sub.add_parser("sweep", help="the pipeline over a grid of settings (hydra's sweep syntax), one report",
+                           description="Run `decoup pipeline` over every combination of comma-separated override "
+                                       "values: each swept key becomes one of pipeline.grid's, a swept seed the "
+                                       "training seeds (pipeline.trainings); variants [ee-s] unless "
+                                       "pipeline.variants is given. Steps run on pipeline.workers slots, or as "
+                                       "SLURM jobs with pipeline.launcher=slurm; one report at the end.",
+                           epilog="e.g. decoup sweep cabinets.train_size=5,10,15 seed=0,1,2  (Fig. 5; or "
+                                  "decoup pipeline experiment=fig5)\n"
                                   "     decoup sweep cabinets.split_id=1,2,3 seed=0,1,2  (Table II)",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     sweep.add_argument("overrides", nargs="*", metavar="key=v1,v2", help="hydra overrides; commas sweep")
@@ -386,15 +392,21 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0 if args.command is None else 2
     _PROGRAM[:] = [argv is None]
+    sys.exit(guarded(args.command, lambda: args.run(args)))
+
+
+def guarded(command: str | None, work: Callable[[], int | None]) -> int:
+    """Run a command's work with decoup's handling of stops and errors: its exit code (2 and one line for a user's
+    error or a full disk, 130 for a stop)."""
     before = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
     signal.signal(signal.SIGTERM, _interrupt)  # a scheduler's stop ends the run like Ctrl-C
     if before[signal.SIGINT] is signal.default_int_handler:  # not where the shell ignores it
         signal.signal(signal.SIGINT, _interrupt)
     from decoup.processes import STOP
 
-    interrupted = f"decoup: interrupted; {INTERRUPTED.get(args.command, INTERRUPTED[None])}\n"
+    interrupted = f"decoup: interrupted; {INTERRUPTED.get(command, INTERRUPTED[None])}\n"
     try:
-        code = args.run(args) or 0
+        code = work() or 0
     except UserError as exc:
         sys.stderr.write(f"decoup: error: {exc}\n")
         code = exc.exit_code
@@ -419,8 +431,7 @@ def main(argv: list[str] | None = None) -> int:
         code = 130
     for sig, handler in before.items():  # a caller in this process (the tests) keeps its own handling
         signal.signal(sig, handler)
-    sys.exit(code)
-
+    return code
 
 if __name__ == "__main__":
     main()

@@ -121,9 +121,10 @@ def override_text(key: str, value) -> str:
 
 
 
-def _result(art: Artifact, store: ArtifactStore) -> Result:
+def _result(art: Artifact, store: ArtifactStore, recipe: dict | None = None) -> Result:
     """A results artifact as a Result, grouped by the cell its evaluation recorded (`decoup.cells.cell_key`); for a
-    result that predates the record, the cell as today's defaults judge it."""
+    result that predates the record, the cell as today's defaults judge it. `recipe`: settings (dotted key -> value)
+    the report was given off the defaults, part of the recipe it reports rather than experiments."""
     info = json.loads(art.file("eval_info.json").read_text())
     cfg = art.manifest.get("config", {})
     cell = info.get("cell") or cells.cell_key(cfg, store, info["variant"], art.manifest.get("parents", {}))
@@ -131,7 +132,11 @@ def _result(art: Artifact, store: ArtifactStore) -> Result:
     # Ensembles trained on another body's clouds are an experiment beside the robot's own, never pooled with it.
     other = (("eval.vision", cell["vision"]),) if cell.get("vision") and cell["vision_robot"] != robot else ()
     changed = tuple(tuple(cells.frozen(p)) for key in ("settings", "vision_settings", "skill_settings")
-                    for p in cell.get(key, ())) + other
+                    for p in cell.get(key, ()) if p[0] not in (recipe or {})) + other
+    for key, want in (recipe or {}).items():  # judged against the report's recipe instead of the defaults
+        ran = cells.lookup(cfg, key, cells.PREDATES.get(key))
+        if info["variant"] in cells.reading(key) and cells.frozen(ran) != cells.frozen(want):
+            changed += ((key, cells.frozen(ran)),)
     learned = cell["skill"] != "oracle"
     return Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
                   split=info["split"], train_size=int(cell["train_size"] if learned else info["train_size"]),
@@ -141,13 +146,25 @@ def _result(art: Artifact, store: ArtifactStore) -> Result:
                   robot=robot, vision_robot=cell.get("vision_robot"))
 
 
-def load_results(store: ArtifactStore) -> tuple[list[Result], list[str]]:
-    """The newest result of each group, and one note per artifact that could not be read."""
+def recipe_of(cfg) -> dict:
+    """The evaluation settings (`cells.SETTINGS`) of a report's configuration off the defaults: the recipe it
+    reports. Results made with them are its cells; results made without them are experiments."""
+    given = cells.leaves(config.to_dict(cfg))
+    default = cells.leaves(cells.defaults(str(cfg.robot.name), preset=str(cfg.preset_name)))
+    return {k: v for k, v in given.items() if cells.reading(k) and default.get(k) != v}
+
+
+def load_results(store: ArtifactStore, only: set[str] | None = None,
+                 recipe: dict | None = None) -> tuple[list[Result], list[str]]:
+    """The newest result of each group (of the artifacts in `only`, where given; judged against `recipe`, see
+    `_result`), and one note per artifact that could not be read."""
     newest: dict[tuple, Result] = {}
     skipped = []
     for art in store.list(RESULTS):  # oldest first, so a later run replaces an earlier one
+        if only is not None and art.id not in only:
+            continue
         try:
-            r = _result(art, store)
+            r = _result(art, store, recipe)
         except (OSError, ValueError, KeyError, TypeError, UserError) as exc:
             skipped.append(f"`{art.id}` ({type(exc).__name__}: {exc})")
             continue
@@ -610,13 +627,14 @@ def section_cost(store: ArtifactStore, prov: Provenance) -> list[str]:
 
 
 def build(results: list[Result], policies: dict[str, Artifact], skipped: list[str], root: Path, out: Path,
-          vel_limit: float) -> tuple[str, list[str], list[list[str]], Provenance]:
+          vel_limit: float, experiment: str = "default") -> tuple[str, list[str], list[list[str]], Provenance]:
     """report.md's text (figures written to `out`), Table I's header and rows, and where each number came from."""
     prov = Provenance()
     header, rows = table_i(results, prov)
+    which = f" (the cells of experiment {experiment})" if experiment != "default" else ""
     lines = ["# Decoupling skill learning from robotic control: reproduction report", "",
-             f"{len(results)} measurements from `{root}`: of each (variant, controller, split, skill), the newest "
-             "results artifact; two evaluations of one skill count once.", ""]
+             f"{len(results)} measurements from `{root}`{which}: of each (variant, controller, split, skill), the "
+             "newest results artifact; two evaluations of one skill count once.", ""]
     lines += section_table_i(header, rows)
     lines += section_oracle(results, prov)
     lines += section_learning_curves(policies, out, prov)
@@ -630,8 +648,21 @@ def build(results: list[Result], policies: dict[str, Artifact], skipped: list[st
     lines += ["## Provenance", "", "Artifacts behind each number:", "", *prov.lines(), ""]
     if skipped:
         lines += ["Unreadable results artifacts (left out; rerun `decoup eval`): " + ", ".join(skipped) + ".", ""]
-    lines += ["Regenerate this report with:", "", "```", f"decoup report outputs_dir={root}", "```", ""]
+    lines += ["Regenerate this report with:", "", "```", f"decoup report outputs_dir={root}"
+              f"{f' experiment={experiment}' if experiment != 'default' else ''}", "```", ""]
     return "\n".join(lines), header, rows, prov
+
+
+def experiment_results(cfg, store: ArtifactStore) -> set[str] | None:
+    """The results an experiment's pipeline filled its cells with (`experiment=<name>`); None for the default
+    experiment: every result under outputs_dir."""
+    if cfg.experiment_name == "default":
+        return None
+    path = store.root / "pipeline" / "experiments" / f"{cfg.experiment_name}.json"
+    if not path.is_file():
+        raise UserError(f"experiment {cfg.experiment_name} has not run under {store.root}",
+                        f"run decoup pipeline experiment={cfg.experiment_name} first")
+    return {c["result"] for c in json.loads(path.read_text())["cells"] if c["result"]}
 
 
 def check(cfg) -> None:
@@ -639,17 +670,20 @@ def check(cfg) -> None:
     store = ArtifactStore(config.outputs_dir(cfg))
     if not store.list(RESULTS):
         raise UserError(f"no results artifacts under {store.root / 'results'}", "run decoup eval first")
+    if experiment_results(cfg, store) == set():
+        raise UserError(f"experiment {cfg.experiment_name} has no finished cell yet",
+                        f"run decoup pipeline experiment={cfg.experiment_name} (it resumes)")
 
 
 def run(cfg) -> int:
     check(cfg)
     store = ArtifactStore(config.outputs_dir(cfg))
-    results, skipped = load_results(store)
+    results, skipped = load_results(store, experiment_results(cfg, store), recipe_of(cfg))
     policies = {a.manifest.get("agent", "floating_gripper"): a for a in store.list(POLICY)}  # newest of each agent
     # Figures go to a scratch folder first: the artifact's parents must be known when it is opened.
     with tempfile.TemporaryDirectory() as scratch:
         text, header, rows, prov = build(results, policies, skipped, store.root, Path(scratch),
-                                         float(cfg.robot.arm_vel_limit))
+                                         float(cfg.robot.arm_vel_limit), cfg.experiment_name)
         with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=prov.parents) as w:
             for png in Path(scratch).glob("*.png"):
                 shutil.copy(png, w.dir)
