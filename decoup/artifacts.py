@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import errno
 import hashlib
 import json
 import os
 import secrets
 import shutil
 import subprocess
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -77,13 +78,58 @@ def tmp_path(path: Path) -> Path:
     return path.with_name(f"{path.name}.{secrets.token_hex(4)}.tmp")
 
 
+# What torch and tensordict raise, as RuntimeError, where the disk filled under them.
+DISK_FULL_MESSAGES = ("No space left on device", "Disk quota exceeded", "iostream error", "unexpected pos")
+
+
+@contextlib.contextmanager
+def disk_errors(path: Path) -> Iterator[None]:
+    """A full disk under any writer is `OSError(ENOSPC)` naming `path`, whatever the library's own exception, so
+    that every stage ends with the same one line (decoup.cli.main)."""
+    try:
+        yield
+    except RuntimeError as exc:
+        if not any(m in str(exc) for m in DISK_FULL_MESSAGES):
+            raise
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path)) from exc
+
+
 def torch_save_atomic(obj: Any, path: Path) -> None:
     """torch.save so that a reader sees the old file or the new one, never half of one (tensor caches)."""
     import torch
 
     tmp = tmp_path(path)
-    torch.save(obj, tmp)
+    try:
+        with disk_errors(path):
+            torch.save(obj, tmp)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, path)
+
+
+def cached(path: Path, build: Callable[[], Any]) -> Any:
+    """A tensor cache of a published artifact (which never changes): read back, or built and written atomically
+    where missing or unreadable (a truncated file is rebuilt, never trusted)."""
+    import torch
+
+    if path.exists():
+        try:
+            return torch.load(path, weights_only=False)
+        except Exception:  # noqa: BLE001 - any damage: the cache is derived data, rebuild it
+            path.unlink(missing_ok=True)
+    data = build()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch_save_atomic(data, path)
+    return data
+
+
+CLOUD_BYTES = 1200 * 9 * 4  # a frame's point cloud as float32 in a tensor cache
+
+
+def cache_bytes(dataset: Artifact) -> int:
+    """About what the tensor cache of a dataset takes on disk: its frames' clouds."""
+    return int(dataset.manifest.get("metrics", {}).get("frames", 0)) * (CLOUD_BYTES + 512)
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -188,7 +234,8 @@ class ArtifactStore:
         tmp.mkdir()
         writer = ArtifactWriter(dir=tmp, run_id=run_id)
         try:
-            yield writer
+            with disk_errors(tmp):
+                yield writer
             files = {
                 str(p.relative_to(tmp)): {"sha256": sha256_file(p), "bytes": p.stat().st_size}
                 for p in sorted(tmp.rglob("*")) if p.is_file()

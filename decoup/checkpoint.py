@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from decoup.artifacts import sha256_file
+from decoup.artifacts import disk_errors, sha256_file
 from decoup.errors import UserError
 
 FILES = "files.json"
@@ -30,11 +30,38 @@ class Checkpointer:
         self.root = Path(root)
 
     def latest(self) -> Path | None:
+        """The checkpoint to resume: the one LATEST names; without a usable pointer (missing, or naming a checkpoint
+        that is not there: a kill between a checkpoint's rename and the pointer's write), the newest checkpoint
+        whose files verify."""
         pointer = self.root / "LATEST"
-        if not pointer.is_file():
-            return None
-        path = self.root / pointer.read_text().strip()
-        return path if (path / "state.pt").is_file() else None
+        if pointer.is_file():
+            path = self.root / pointer.read_text().strip()
+            if (path / "state.pt").is_file():
+                return path
+        for path in sorted(self.root.glob("ckpt-*"), reverse=True):
+            try:
+                self.verify(path)
+            except UserError:
+                continue
+            return path
+        return None
+
+    def start(self, resume: bool, work: Path, say: Callable[[str], None]) -> Path | None:
+        """Where a run begins: the checkpoint to resume from (resume=true), or None to start from step 0, saying
+        which. Without resume=true an earlier run's checkpoints are cleared; with it, checkpoints none of which
+        verifies are refused rather than overwritten."""
+        path = self.latest()
+        if resume and path is not None:
+            return path
+        if resume and any(self.root.glob("ckpt-*")):
+            raise UserError(f"resume=true, but no checkpoint under {self.root} verifies",
+                            f"delete {self.root} to start over, or run without resume=true")
+        if resume:
+            say(f"resume=true: nothing to resume under {work}; starting from step 0")
+        elif path is not None:
+            say(f"starting over (an earlier run of this configuration is in {work}; resume=true continues it)")
+            self.clear()
+        return None
 
     def save(self, step: int, state: dict, folders: dict[str, Callable[[Path], None]] | None = None) -> Path:
         self.root.mkdir(parents=True, exist_ok=True)
@@ -42,9 +69,10 @@ class Checkpointer:
         tmp = self.root / f".tmp-{name}"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
-        for sub, write in (folders or {}).items():
-            write(tmp / sub)
-        torch.save(state, tmp / "state.pt")
+        with disk_errors(tmp):
+            for sub, write in (folders or {}).items():
+                write(tmp / sub)
+            torch.save(state, tmp / "state.pt")
         files = {str(p.relative_to(tmp)): [p.stat().st_size, sha256_file(p)] for p in sorted(tmp.rglob("*"))
                  if p.is_file()}
         (tmp / FILES).write_text(json.dumps(files))

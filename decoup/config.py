@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from decoup import seeds
 from decoup.errors import UserError
@@ -397,15 +397,94 @@ CHOICES = {
     "controller.track": ("commanded", "reached"),
     "il.algo": ("bc", "bcq"),
 }
-POSITIVE = ("cabinets.n", "robot.camera.width", "robot.camera.height", "sim.num_envs", "sim.max_episode_steps",
-            "preview.cols", "preview.size", "oracle.episodes_per_cabinet", "rl.total_steps", "rl.frames_per_batch",
-            "rl.batch_size", "rl.buffer_size", "rl.workers", "rl.eval_every", "rl.eval_episodes",
-            "rl.checkpoint_every", "rl.lr", "rl.gamma", "rl.tau", "rl.alpha_init", "eval.episodes", "eval.workers",
-            "controller.lookahead_k", "controller.lookahead_every", "controller.omega1", "controller.omega2",
-            "collect.episodes", "collect.episodes_per_shard", "collect.max_steps", "collect.workers",
-            "vision.members", "vision.epochs", "vision.batch_size", "vision.lr", "vision.patience",
-            "il.steps", "il.batch_size", "il.lr", "il.feature_dim", "il.gamma", "il.tau", "il.phi", "il.samples",
-            "il.checkpoint_every")
+@dataclass(frozen=True)
+class Range:
+    """The values a numeric key (or each number of a list key) may take: bounds, open or closed; integers; a list's
+    length, non-empty, distinct values; None allowed (`optional`)."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    length: int | None = None
+    nonempty: bool = False
+    distinct: bool = False
+    optional: bool = False
+
+    def number_ok(self, v) -> bool:
+        return (self.lo is None or (v > self.lo if self.lo_open else v >= self.lo)) and \
+            (self.hi is None or (v < self.hi if self.hi_open else v <= self.hi))
+
+    def ok(self, value) -> bool:
+        if value is None:
+            return self.optional
+        if isinstance(value, list | tuple):
+            return (self.length is None or len(value) == self.length) and (value or not self.nonempty) and \
+                (not self.distinct or len(set(value)) == len(value)) and all(self.number_ok(v) for v in value)
+        return self.number_ok(value)
+
+    def describe(self) -> str:
+        lo = "" if self.lo is None else f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        hi = "" if self.hi is None else f"{'<' if self.hi_open else '<='} {self.hi:g}"
+        bounds = " and ".join(filter(None, (lo, hi))) or "any number"
+        if self.length is None and not self.nonempty and not self.distinct:
+            return f"a value {bounds}"
+        what = ", ".join(filter(None, (f"{self.length} numbers" if self.length else "a non-empty list" *
+                                       self.nonempty or "a list", "distinct" * self.distinct)))
+        return f"{what}, each {bounds}"
+
+
+COUNT = Range(1)  # a positive integer (the schema types it int)
+NONNEG = Range(0)  # >= 0: a count that may be none, a noise, a margin
+POSITIVE = Range(0, lo_open=True)
+FRACTION = Range(0, 1, lo_open=True, hi_open=True)  # in (0, 1)
+SEEDS = Range(0, seeds.MAX_SEED, nonempty=True, distinct=True)
+WIDTHS = Range(1, nonempty=True)  # layer widths
+EPISODES = Range(1, seeds.EPISODES_PER_SEED)
+ANY = Range()
+# Every numeric key of the schema and the values that do not break a run (tests/test_config.py holds every key to
+# one). Rules across keys are in `validate`.
+RANGES = {
+    "seed": Range(0, seeds.MAX_SEED), "cabinets.scale": Range(0.05, 20, optional=True),
+    "cabinets.randomize_scale": Range(0.5, 2.0, length=2), "cabinets.split_id": Range(0, 3),
+    "cabinets.train_size": COUNT, "cabinets.n": COUNT, "cabinets.family_seed": Range(0, seeds.MAX_SEED),
+    "robot.arm_vel_limit": POSITIVE, "robot.base_vel_limit": Range(0, lo_open=True, length=4),
+    "robot.camera.width": COUNT, "robot.camera.height": COUNT, "robot.camera.fov_deg": Range(0, 180, True, True),
+    "robot.camera.position": Range(length=3), "robot.model.finger_range": Range(length=2),
+    "robot.model.hand_offset": Range(length=7), "robot.reference_drive": Range(0, lo_open=True),
+    "controller.lookahead_k": COUNT, "controller.lookahead_every": COUNT, "controller.omega1": POSITIVE,
+    "controller.omega2": POSITIVE,
+    "sim.num_envs": COUNT, "sim.max_episode_steps": COUNT, "sim.open_extent": Range(0, 1, lo_open=True),
+    "preview.cols": COUNT, "preview.size": COUNT, "oracle.episodes_per_cabinet": COUNT,
+    "rl.total_steps": COUNT, "rl.warmup_steps": NONNEG, "rl.frames_per_batch": COUNT, "rl.utd": NONNEG,
+    "rl.batch_size": COUNT, "rl.buffer_size": COUNT, "rl.hidden": WIDTHS, "rl.lr": POSITIVE, "rl.gamma": FRACTION,
+    "rl.tau": Range(0, 1, lo_open=True), "rl.alpha_init": POSITIVE, "rl.reward_shift": ANY,
+    "rl.demo_episodes": NONNEG, "rl.demo_ratio": Range(0, 1, hi_open=True), "rl.handle_offset_noise": NONNEG,
+    "rl.handle_jitter_noise": NONNEG, "rl.execution_noise": NONNEG,
+    "rl.floating_drive": Range(0, lo_open=True, length=2), "rl.workers": COUNT, "rl.eval_every": COUNT,
+    "rl.eval_episodes": COUNT, "rl.checkpoint_every": COUNT,
+    "eval.open_margin": NONNEG, "eval.handle_offset": ANY, "eval.handle_noise": NONNEG, "eval.workers": COUNT,
+    "eval.record": NONNEG, "eval.seeds": SEEDS, "eval.episodes": EPISODES,
+    "collect.noise": NONNEG, "collect.episodes": EPISODES, "collect.episodes_per_shard": COUNT,
+    "collect.max_steps": COUNT, "collect.workers": COUNT,
+    "vision.members": COUNT, "vision.epochs": COUNT, "vision.batch_size": Range(2), "vision.lr": POSITIVE,
+    "vision.val_fraction": FRACTION, "vision.patience": COUNT, "vision.width": WIDTHS,
+    "vision.train_points": NONNEG, "vision.handle_points": NONNEG,
+    "il.steps": COUNT, "il.batch_size": Range(2), "il.lr": POSITIVE, "il.hidden": WIDTHS, "il.width": WIDTHS,
+    "il.feature_dim": COUNT, "il.points": NONNEG, "il.gamma": FRACTION, "il.tau": Range(0, 1, lo_open=True),
+    "il.phi": NONNEG, "il.lmbda": Range(0, 1), "il.samples": COUNT, "il.checkpoint_every": COUNT,
+    "pipeline.trainings": SEEDS, "pipeline.il_trainings": SEEDS,
+    "pipeline.heldout_episodes": Range(0, seeds.EPISODES_PER_SEED),
+    "pipeline.workers": NONNEG, "pipeline.slurm.time": COUNT,
+}
+# Why a value is refused, where the range alone would not tell a user what to give.
+RANGE_HINTS = {
+    "robot.base_vel_limit": "x, y (m/s), yaw (rad/s), lift (m/s)", "robot.camera.position": "x, y, z in metres",
+    "rl.floating_drive": "damping, force limit, e.g. [1e4,2000]", "robot.reference_drive": "[] or damping, force limit",
+    "cabinets.randomize_scale": "[lo, hi] with lo <= hi, e.g. [0.8,1.25]",
+    "vision.batch_size": "BatchNorm needs 2 clouds", "il.batch_size": "BatchNorm needs 2 clouds",
+    "pipeline.workers": "0: one per CPU core",
+}
 
 
 def _register_schema() -> None:
@@ -530,96 +609,46 @@ def validate(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key)
         if value not in allowed:
             raise UserError(f"bad value for '{key}': {value!r}", f"use one of {', '.join(map(str, allowed))}")
-    for key in POSITIVE:
+    for key, allowed in RANGES.items():
         value = OmegaConf.select(cfg, key)
-        if value is None or value <= 0:
-            raise UserError(f"bad value for '{key}': {value!r}", "use a positive integer")
-    if not 0.0 < cfg.sim.open_extent <= 1.0:
-        raise UserError(f"bad value for 'sim.open_extent': {cfg.sim.open_extent}", "use a fraction in (0, 1]")
+        value = list(value) if isinstance(value, ListConfig) else value
+        if not allowed.ok(value):
+            hint = f" ({RANGE_HINTS[key]})" if key in RANGE_HINTS else ""
+            raise UserError(f"bad value for '{key}': {value!r}", f"use {allowed.describe()}{hint}")
+    if not str(cfg.outputs_dir).strip():
+        raise UserError("bad value for 'outputs_dir': empty", "give a folder, e.g. outputs_dir=outputs")
+    if cfg.rl.warmup_steps >= cfg.rl.total_steps:
+        raise UserError(f"bad value for 'rl.warmup_steps': {cfg.rl.warmup_steps} >= rl.total_steps "
+                        f"({cfg.rl.total_steps}): the policy would never be trained",
+                        "use fewer warm-up steps than total steps")
+    if cfg.rl.buffer_size < cfg.rl.batch_size:
+        raise UserError(f"bad value for 'rl.buffer_size': {cfg.rl.buffer_size} < rl.batch_size ({cfg.rl.batch_size})",
+                        "use a replay buffer at least one batch large")
     if cfg.cabinets.source == "partnet" and not cfg.cabinets.root:
         raise UserError("cabinets.source=partnet needs cabinets.root",
                         "pass cabinets.root=PATH (the folder holding dataset/<id>/mobility.urdf)")
     if cfg.cabinets.source in FILE_SOURCES and not cfg.cabinets.root:
         raise UserError(f"cabinets.source={cfg.cabinets.source} needs cabinets.root",
                         f"pass cabinets.root=<a {FILE_SOURCES[cfg.cabinets.source]} file or a folder of them>")
-    if cfg.cabinets.scale is not None and not 0.05 <= cfg.cabinets.scale <= 20:
-        raise UserError(f"bad value for 'cabinets.scale': {cfg.cabinets.scale}", "use a factor in [0.05, 20]")
     stretch = list(cfg.cabinets.randomize_scale)
-    if len(stretch) != 2 or not 0.5 <= stretch[0] <= stretch[1] <= 2.0:
+    if stretch[0] > stretch[1]:
         raise UserError(f"bad value for 'cabinets.randomize_scale': {stretch}",
                         "give [lo, hi] with 0.5 <= lo <= hi <= 2, e.g. cabinets.randomize_scale=[0.8,1.25]")
     if stretch != [1.0, 1.0] and cfg.cabinets.source != "procedural":
         raise UserError(f"cabinets.randomize_scale stretches procedural cabinets, not {cfg.cabinets.source}'s",
                         "drop cabinets.randomize_scale, or use cabinets.source=procedural")
-    if cfg.rl.warmup_steps < 0 or cfg.rl.utd < 0:
-        raise UserError("bad value for 'rl.warmup_steps' or 'rl.utd': must be >= 0",
-                        "e.g. rl.warmup_steps=1000 rl.utd=0.5")
-    if not cfg.rl.hidden or min(cfg.rl.hidden) <= 0:
-        raise UserError(f"bad value for 'rl.hidden': {list(cfg.rl.hidden)}",
-                        "give layer widths, e.g. rl.hidden=[256,256]")
-    for key in ("il.hidden", "il.width"):
-        widths = list(OmegaConf.select(cfg, key))
-        if not widths or min(widths) <= 0:
-            raise UserError(f"bad value for '{key}': {widths}", f"give layer widths, e.g. {key}=[64,64]")
-    if cfg.il.gamma >= 1 or not 0.0 <= cfg.il.lmbda <= 1.0 or cfg.il.tau > 1:
-        raise UserError(f"bad value for 'il.gamma' ({cfg.il.gamma}), 'il.lmbda' ({cfg.il.lmbda}) or 'il.tau' "
-                        f"({cfg.il.tau})", "use gamma in (0, 1), lmbda in [0, 1], tau in (0, 1]")
-    if cfg.vision.handle_points < 0:
-        raise UserError(f"bad value for 'vision.handle_points': {cfg.vision.handle_points}",
-                        "use a number of points for the handle ensemble's crop, or 0 for none")
     if len(cfg.eval.handle_offset) not in (0, 3):
         raise UserError(f"bad value for 'eval.handle_offset': {list(cfg.eval.handle_offset)}",
                         "give [] (none) or 3 numbers in metres, world frame, e.g. eval.handle_offset=[0.02,0,0]")
-    if not cfg.eval.handle_noise >= 0:
-        raise UserError(f"bad value for 'eval.handle_noise': {cfg.eval.handle_noise}", "use a std >= 0 (m)")
-    if cfg.eval.open_margin < 0:
-        raise UserError(f"bad value for 'eval.open_margin': {cfg.eval.open_margin}",
-                        "use a margin in metres >= 0 (0 = the travel estimate as it is)")
-    for key, value in (("vision.train_points", cfg.vision.train_points), ("il.points", cfg.il.points)):
-        if value < 0:
-            raise UserError(f"bad value for '{key}': {value}",
-                            "use a number of points per training cloud, or 0 for all")
-    if cfg.rl.gamma >= 1:
-        raise UserError(f"bad value for 'rl.gamma': {cfg.rl.gamma}", "use a discount in (0, 1)")
-    if cfg.rl.demo_episodes < 0 or not 0.0 <= cfg.rl.demo_ratio < 1.0:
-        raise UserError(f"bad value for 'rl.demo_episodes' ({cfg.rl.demo_episodes}) or 'rl.demo_ratio' "
-                        f"({cfg.rl.demo_ratio})", "use demo_episodes >= 0 and a demo_ratio in [0, 1)")
-    if not cfg.rl.execution_noise >= 0:
-        raise UserError(f"bad value for 'rl.execution_noise': {cfg.rl.execution_noise}",
-                        "use a standard deviation >= 0 (normalized action units, e.g. 0.1)")
-    for key in ("handle_offset_noise", "handle_jitter_noise"):
-        if not cfg.rl[key] >= 0:
-            raise UserError(f"bad value for 'rl.{key}': {cfg.rl[key]}", "use a standard deviation >= 0 (m)")
     _validate_robot(cfg)
-    if not cfg.eval.seeds:
-        raise UserError("bad value for 'eval.seeds': empty", "give seeds, e.g. eval.seeds=[0,1,2]")
     bad = [v for v in cfg.pipeline.variants if v not in VARIANTS]
     if bad or not cfg.pipeline.variants:
         raise UserError(f"bad value for 'pipeline.variants': {bad[0] if bad else 'empty'}",
                         f"use some of {', '.join(VARIANTS)}")
     _validate_pipeline(cfg.pipeline)
-    for key in ("seed", "eval.seeds"):
-        values = OmegaConf.select(cfg, key)
-        bad = [v for v in (values if key == "eval.seeds" else [values]) if not 0 <= v <= seeds.MAX_SEED]
-        if bad:
-            raise UserError(f"bad value for '{key}': {bad[0]}", f"use seeds from 0 to {seeds.MAX_SEED}")
-    for key in ("eval.episodes", "collect.episodes"):
-        if OmegaConf.select(cfg, key) > seeds.EPISODES_PER_SEED:
-            raise UserError(f"bad value for '{key}': {OmegaConf.select(cfg, key)}",
-                            f"use at most {seeds.EPISODES_PER_SEED} episodes per seed")
-    if cfg.eval.record < 0:
-        raise UserError(f"bad value for 'eval.record': {cfg.eval.record}", "use 0 (no recordings) or more")
-    for key in ("robot.reference_drive", "rl.floating_drive"):
-        drive = list(OmegaConf.select(cfg, key))
-        if (drive or key == "rl.floating_drive") and (len(drive) != 2 or min(drive) <= 0):
-            raise UserError(f"bad value for '{key}': {drive}",
-                            f"give 2 positive numbers: damping, force limit, e.g. {key}=[1e4,2000]")
-    if len(cfg.robot.base_vel_limit) != 4 or min(cfg.robot.base_vel_limit) <= 0:
-        raise UserError(f"bad value for 'robot.base_vel_limit': {list(cfg.robot.base_vel_limit)}",
-                        "give 4 positive limits: x, y (m/s), yaw (rad/s), lift (m/s)")
-    if len(cfg.robot.camera.position) != 3:
-        raise UserError(f"bad value for 'robot.camera.position': {list(cfg.robot.camera.position)}",
-                        "give x, y, z on the camera mount in metres, e.g. robot.camera.position=[-0.1,0,1.5]")
+    if len(cfg.robot.reference_drive) not in (0, 2):
+        raise UserError(f"bad value for 'robot.reference_drive': {list(cfg.robot.reference_drive)}",
+                        "give [] (the skill's drive) or 2 positive numbers: damping, force limit, e.g. [1e4,2000]")
 
 
 def _validate_pipeline(p) -> None:
@@ -637,13 +666,6 @@ def _validate_pipeline(p) -> None:
         if unknown:
             raise UserError(f"unknown key 'pipeline.sets.{name}.cabinets.{unknown[0]}'",
                             "use keys of the cabinets section (decoup config show)")
-    for key in ("trainings", "il_trainings"):
-        values = list(p[key])
-        if not values or len(set(values)) != len(values) or not all(0 <= v <= seeds.MAX_SEED for v in values):
-            raise UserError(f"bad value for 'pipeline.{key}': {values}",
-                            f"give distinct training seeds from 0 to {seeds.MAX_SEED}, e.g. pipeline.{key}=[0,1,2]")
-    if p.workers < 0:
-        raise UserError(f"bad value for 'pipeline.workers': {p.workers}", "use 1 or more (0: one per CPU core)")
     if p.launcher not in ("local", "slurm"):
         raise UserError(f"bad value for 'pipeline.launcher': {p.launcher}", "use local or slurm")
     if p.robots:
@@ -693,8 +715,16 @@ def check_outputs_dir(cfg: DictConfig, need: int = 0, stage: str = "this stage")
                         "set outputs_dir= to a folder you can write")
     free = shutil.disk_usage(probe).free
     if free < need:
-        raise UserError(f"outputs_dir {path} has {free / 1e6:.0f} MB free; {stage} writes about {need / 1e6:.0f} MB",
+        raise UserError(f"outputs_dir {path} has {_size(free)} free; {stage} writes about {_size(need)}",
                         "free space, or set outputs_dir= to a disk with room")
+
+
+def _size(n: float) -> str:
+    """Bytes as a person reads them: 512 kB, 3.4 MB, 120 GB."""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{n:.0f} bytes"
 
 
 def outputs_dir(cfg: DictConfig) -> Path:

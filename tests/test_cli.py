@@ -131,7 +131,7 @@ def test_a_disk_without_room_for_the_stage_is_one_line_before_any_work(tmp_path)
     free = shutil.disk_usage(tmp_path).free
     steps = free // 1024 + 1  # two checkpoints of this many transitions: about twice the free space
     assert_user_error(run_main("train-rl", "preset=smoke", f"rl.total_steps={steps}", f"outputs_dir={tmp_path}"),
-                      "MB free", "decoup train-rl writes about", "free space")
+                      " free; ", "decoup train-rl writes about", "free space")
     assert not any(tmp_path.iterdir())  # nothing written
     assert_user_error(run_main("pipeline", "preset=smoke", f"rl.total_steps={steps}", f"outputs_dir={tmp_path}"),
                       "decoup pipeline writes about")
@@ -230,3 +230,9 @@ def test_pipeline_check_lists_every_step_before_any_is_run(tmp_path):
     assert "[pipeline] eval robot-v ood: to run (after train-rl, train-vision)" in plan.stderr
     assert not (tmp_path / "out").exists()
 
+
+
+def test_sizes_in_messages_read_as_a_person_reads_them():
+    from decoup.config import _size
+
+    assert [_size(n) for n in (0, 512, 2_500, 3.4e6, 120e9)] == ["0 bytes", "512 bytes", "2.5 kB", "3.4 MB", "120 GB"]

@@ -39,7 +39,7 @@ def test_budgets_and_process_counts_stay_out_of_the_run_keys_and_training_settin
     assert keys("collect.workers=2", "eval.workers=2") == base
     # A training run resumes under a larger budget or another checkpoint interval, and a locked joint only matters
     # to the robot's evaluation.
-    same_run = keys("rl.total_steps=123", "il.steps=7", "il.checkpoint_every=9",
+    same_run = keys("rl.total_steps=12345", "il.steps=7", "il.checkpoint_every=9",
                     "robot.locked_joints=[right_panda_joint2]")
     assert (same_run[0], same_run[2]) == (base[0], base[2])
     # State-based SAC renders nothing, so the camera is no part of its keys; it is of the point-cloud data's.

@@ -178,3 +178,18 @@ def test_the_handle_ablation_moves_only_the_handle_position_and_repeats_per_seed
     assert_user_error(run_main("eval", "--check", "eval.handle_noise=0.01", "eval.state=vision"), "eval.handle_noise")
     assert_user_error(run_main("eval", "--check", "eval.handle_offset=[0.02,0,0]", "eval.policy=oracle"),
                       "the oracle reads the simulator")
+
+
+def test_an_interrupted_recording_evaluation_leaves_no_recordings_folder(tmp_path, monkeypatch):
+    from decoup.stages import evaluate
+
+    def interrupted(cfg, store, variant, policy_ref, jobs, recorded, rec_dir):
+        rec_dir.mkdir(parents=True)
+        (rec_dir / "robot-s-seed0-ep0000.rrd").write_bytes(b"half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(evaluate, "_episodes", interrupted)
+    cfg = config.load(["preset=smoke", "eval.policy=oracle", "eval.record=1", f"outputs_dir={tmp_path}"])
+    with pytest.raises(KeyboardInterrupt):
+        evaluate.run(cfg)
+    assert not list((tmp_path / "results").glob(".recordings-*"))

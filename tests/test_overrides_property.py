@@ -1,6 +1,7 @@
 """Any override a user can type ends in a configuration or a one-line UserError, never a traceback (hypothesis):
 for the configuration alone, and for every stage's checks before it runs (`--check`)."""
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -54,3 +55,83 @@ def test_every_stage_checks_generated_overrides_with_exit_0_or_one_line(tmp_path
         assert len(proc.stderr.strip().splitlines()) == 1, (args, proc.stderr)
     else:
         assert "ready" in proc.stdout, (args, proc.stdout)
+
+
+def _schema_numbers(node=config.Config, prefix=""):
+    """Every dotted key the schema types as a number or a list of numbers (None allowed or not)."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(node)
+    for f in dataclasses.fields(node):
+        key, hint = f"{prefix}{f.name}", hints[f.name]
+        if dataclasses.is_dataclass(hint):
+            yield from _schema_numbers(hint, f"{key}.")
+            continue
+        if _numeric(hint):
+            yield key
+
+
+def _numeric(hint) -> bool:
+    """int, float, a list of them, or one of those or None (a list of lists is not: robot.model.finger_pads)."""
+    import typing
+
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) is list:
+        return args[0] in (int, float)
+    if args and typing.get_origin(hint) is not dict:
+        return all(_numeric(a) for a in args)
+    return hint in (int, float)
+
+
+NUMERIC = sorted(_schema_numbers())
+
+
+def test_every_numeric_key_declares_its_range():
+    assert len(NUMERIC) > 80
+    assert [k for k in NUMERIC if k not in config.RANGES] == []
+    assert [k for k in config.RANGES if k not in NUMERIC] == []
+
+
+def _outside(r: config.Range, integer: bool, is_list: bool) -> list[str]:
+    """Values just outside a declared range, as a user would type them."""
+    out = []
+    if r.lo is not None:
+        out.append(r.lo if r.lo_open else (r.lo - 1 if integer else r.lo - 1e-3))
+    if r.hi is not None:
+        out.append(r.hi if r.hi_open else (r.hi + 1 if integer else r.hi + 1e-3))
+    fmt = (lambda v: str(int(v))) if integer else repr
+    texts = [f"[{fmt(v)}]" if is_list and r.length is None else
+             f"[{','.join([fmt(v)] * r.length)}]" if is_list else fmt(v) for v in out]
+    if is_list and r.length is not None:
+        texts.append(f"[{','.join(['1'] * (r.length + 1))}]")
+    if is_list and r.nonempty:
+        texts.append("[]")
+    if is_list and r.distinct:
+        texts.append("[1,1]")
+    if not r.optional and not is_list:
+        texts.append("null")
+    return texts
+
+
+def _kind(key: str) -> tuple[bool, bool]:
+    """(integer, list) as the schema types the key."""
+    import typing
+
+    node, *path = key.split(".")
+    hint = typing.get_type_hints(config.Config)[node]
+    for part in path:
+        hint = typing.get_type_hints(hint)[part]
+    text = str(hint)
+    return "int" in text and "float" not in text, "list" in text
+
+
+CASES = [(key, text) for key in NUMERIC for text in _outside(config.RANGES[key], *_kind(key))]
+
+
+@pytest.mark.parametrize("key, text", CASES)
+def test_a_value_outside_a_declared_range_is_one_line_naming_its_key(key, text):
+    with pytest.raises(UserError) as exc:
+        config.load([f"{key}={text}"])
+    assert f"'{key}'" in str(exc.value) or f"key '{key}'" in str(exc.value), (key, text, str(exc.value))
+    assert "\n" not in str(exc.value)

@@ -123,6 +123,8 @@ def test_view_missing_and_unsupported_paths(tmp_path):
     assert_user_error(run_cli("view", str(empty)), "no .rrd or .mcap recordings")
     (tmp_path / "cut.mcap").write_bytes(b"\x89MCAP0\r\n then nothing")
     assert_user_error(run_main("view", str(tmp_path / "cut.mcap")), "not a readable MCAP file")
+    (tmp_path / "garbage.rrd").write_bytes(b"not a recording at all")
+    assert_user_error(run_main("view", str(tmp_path / "garbage.rrd")), "not a readable rerun recording")
 
 
 @pytest.fixture

@@ -76,6 +76,10 @@ def test_a_robot_file_naming_a_missing_frame_is_one_line(tmp_path, monkeypatch):
     monkeypatch.setattr(config, "CONF_DIR", conf)
     assert_user_error(run_main("eval", "robot=fetch_broken", "--check"), "fetch_broken", "hand_link hand")
     assert_user_error(run_main("eval", "robot.name=fetch", "--check"), "robot=fetch")
+    # the list shows the broken robot as unusable, and every other robot as it is
+    listed = run_main("robots", "list")
+    assert listed.returncode == 0, listed.stderr
+    assert "unusable" in listed.stdout and "fetch_broken" in listed.stdout and "xarm7_mobile" in listed.stdout
 
 
 @pytest.mark.sim

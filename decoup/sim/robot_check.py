@@ -23,9 +23,15 @@ def print_list(cfg) -> int:
     table = Table(title=f"{len(robots.names())} robots (conf/robot/; pick one with robot=<name>)")
     for col in ("name", "URDF", "QP joints (base + arm)", "fingers", "hand link", "base", "arm limit (rad/s)"):
         table.add_column(col)
+    from decoup.errors import UserError
+
     for name in robots.names():
-        c = config.load([f"robot={name}"])
-        m = robots.model_of(c)
+        try:  # one broken robot file is its own row, not the end of the list
+            c = config.load([f"robot={name}"])
+            m = robots.model_of(c)
+        except UserError as exc:
+            table.add_row(name, f"[red]unusable: {exc.cause}[/red]", "", "", "", "", "")
+            continue
         urdf = m.urdf if not m.graft else f"{m.urdf}, arm from {dict(m.graft)['arm']}"
         table.add_row(name + (" (default)" if name == default else ""), urdf, f"{len(m.base_joints)} + "
                       f"{len(m.arm_joints)}", ", ".join(m.finger_joints), m.hand_link, str(c.robot.base),

@@ -18,6 +18,7 @@ joint velocities and hand positions per step) and, with `eval.record=N`, recordi
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -245,10 +246,17 @@ def run(cfg) -> int:
     variant, policy_ref = check(cfg, store)
     jobs = [(s, i) for s in cfg.eval.seeds for i in range(cfg.eval.episodes)]
     recorded = jobs[:cfg.eval.record]
-    results: dict[tuple[int, int], tuple[dict, dict]] = {}
     from decoup.artifacts import new_run_id
 
     rec_dir = store.root / KIND / f".recordings-{new_run_id()}"  # moved into the artifact when it is published
+    try:
+        return _episodes(cfg, store, variant, policy_ref, jobs, recorded, rec_dir)
+    finally:  # published (moved), or interrupted: nothing left beside the artifacts
+        shutil.rmtree(rec_dir, ignore_errors=True)
+
+
+def _episodes(cfg, store, variant, policy_ref, jobs, recorded, rec_dir) -> int:
+    results: dict[tuple[int, int], tuple[dict, dict]] = {}
     cost = Cost()
     with progress("episodes") as bar, cost.phase("episodes", unit="env steps") as phase:
         task = bar.add_task(f"eval {variant}", total=len(jobs), status="")
@@ -275,8 +283,6 @@ def run(cfg) -> int:
 
 
 def _publish(cfg, store, variant, policy_ref, episodes, traces, rec_dir, cost) -> int:
-    import shutil
-
     summary = aggregate(episodes, list(cfg.eval.seeds))
     kind = IL_POLICY if cfg.eval.il_policy else POLICY
     parents = {} if policy_ref == "oracle" else {kind: policy_ref}  # its id, also when given as a path elsewhere

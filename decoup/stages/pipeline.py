@@ -250,6 +250,21 @@ def execute(job: dict) -> str:
     return new[-1]
 
 
+HEARTBEAT_S = 120  # how often a parallel pipeline shows where its running steps are
+
+
+def _last_line(path: Path) -> str:
+    """The last progress line a step's output has (progress bars end their updates with a carriage return)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(max(0, f.seek(0, 2) - 4096))
+            tail = f.read().decode(errors="replace")
+    except OSError:
+        return "starting"
+    lines = [ln.strip() for ln in tail.replace("\r", "\n").splitlines() if ln.strip()]
+    return lines[-1][:160] if lines else "starting"
+
+
 def _minutes(seconds: float) -> str:
     return f"{seconds / 60:.0f} min" if seconds >= 90 else f"{seconds:.0f} s"
 
@@ -368,8 +383,14 @@ class Pipeline:
                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
     def wait(self, running: dict) -> tuple[Step, int]:
-        """The next step to end, and its exit status."""
+        """The next step to end, and its exit status; meanwhile, every HEARTBEAT_S, each running step's latest
+        progress line from its output."""
+        shown = time.time()
         while True:
+            if time.time() - shown > HEARTBEAT_S:
+                shown = time.time()
+                for step, (_, started) in running.items():
+                    self.say(f"{step.name} ({_minutes(shown - started)}): {_last_line(self.log(step))}")
             for step, (handle, _) in running.items():
                 if isinstance(handle, str):  # ran here
                     return step, 0

@@ -26,7 +26,7 @@ import torch
 from rich.console import Console
 
 from decoup import config, threads
-from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
+from decoup.artifacts import DATASET, ArtifactStore, cache_bytes, cached
 from decoup.checkpoint import Checkpointer
 from decoup.cost import Cost
 from decoup.errors import UserError
@@ -60,13 +60,16 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
     """A demonstration dataset as tensors, as recorded (cached): pts [N, 1200, 9] (world frame), state
     [N, ROBOT_LAYOUT.dim], action [N, 13], reward [N], terminated [N], next [N] (index of the next frame of the
     episode; itself when terminated; -1 when the episode was cut there), episode [N]."""
-    from decoup.viz.mcap_io import read_frames
 
     art = dataset(store, ref)
     key = hashlib.sha256(json.dumps(["v2", art.manifest["files"]], sort_keys=True).encode()).hexdigest()[:16]
     cache = store.root / "cache" / f"il-{key}.pt"
-    if cache.exists():
-        return torch.load(cache, weights_only=False) | {"dataset": art.id}
+    return cached(cache, lambda: _decode(art)) | {"dataset": art.id}
+
+
+def _decode(art) -> dict:
+    from decoup.viz.mcap_io import read_frames
+
     info = json.loads(art.file("info.json").read_text())
     pts, state, action, reward, term, episode, step = [], [], [], [], [], [], []
     for shard in info["shards"]:
@@ -88,9 +91,7 @@ def load_demos(store: ArtifactStore, ref: str) -> dict:
                 reward=torch.as_tensor(reward, dtype=torch.float32),
                 terminated=torch.as_tensor(term, dtype=torch.float32),
                 next=torch.as_tensor(nxt), episode=torch.as_tensor(ep))
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    torch_save_atomic(data, cache)
-    return data | {"dataset": art.id}
+    return data
 
 
 def egocentric(data: dict, chunk: int = 1024) -> dict:
@@ -238,6 +239,18 @@ class Trainer:
         return w.run_id
 
 
+def disk_needed(cfg) -> int:
+    """The tensor caches of its datasets, and room for its models."""
+    store = ArtifactStore(config.outputs_dir(cfg))
+    need = 20_000_000
+    for ref in (cfg.il.dataset,):
+        try:
+            need += cache_bytes(store.resolve(DATASET, ref, verify=False)) if ref else 0
+        except UserError:  # named by check
+            pass
+    return need
+
+
 def check(cfg) -> list[str]:
     """Everything that can fail before training: the dataset exists, is intact, holds demonstrations of training
     cabinets only. The cabinet ids it trains on."""
@@ -267,12 +280,9 @@ def run(cfg) -> int:
 
 def _train(cfg, store, data, work, console, cost) -> int:
     trainer = Trainer(cfg, data, work, cost)
-    if cfg.resume and trainer.ckpt.latest() is not None:
+    if trainer.ckpt.start(cfg.resume, work, console.print) is not None:
         path = trainer.restore()
         console.print(f"resumed from {path.name}: {trainer.step} steps")
-    elif trainer.ckpt.latest() is not None:
-        console.print(f"starting over (an earlier run of this configuration is in {work}; resume=true continues it)")
-        trainer.ckpt.clear()
     trainer.train()
     run_id = trainer.publish(store)
     final = ", ".join(f"{k} {v:.4f}" for k, v in (trainer.rows[-1] if trainer.rows else {}).items() if k != "step")

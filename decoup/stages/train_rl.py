@@ -322,16 +322,14 @@ def run(cfg) -> int:
 
 def _train(cfg, store, work, console) -> int:
     ckpt = Checkpointer(work / "checkpoints")
-    if cfg.resume and ckpt.latest() is not None:
-        ckpt.verify(ckpt.latest())  # a damaged checkpoint is one line, before any world is built
+    start = ckpt.start(cfg.resume, work, console.print)
+    if start is not None:
+        ckpt.verify(start)  # a damaged checkpoint is one line, before any world is built
     trainer = Trainer(cfg, catalog.select(cfg.cabinets), work)
-    if cfg.resume and trainer.ckpt.latest() is not None:
+    if start is not None:
         path = trainer.restore()
         console.print(f"resumed from {path.name}: {trainer.counters['env_steps']} env steps, "
                       f"{trainer.counters['updates']} updates")
-    elif trainer.ckpt.latest() is not None:
-        console.print(f"starting over (an earlier run of this configuration is in {work}; resume=true continues it)")
-        trainer.ckpt.clear()
     try:
         trainer.train()
     finally:

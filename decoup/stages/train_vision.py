@@ -22,8 +22,9 @@ import torch
 from rich.console import Console
 
 from decoup import config, threads
-from decoup.artifacts import DATASET, ArtifactStore, torch_save_atomic
+from decoup.artifacts import DATASET, ArtifactStore, cache_bytes, cached
 from decoup.cost import Cost
+from decoup.errors import UserError
 from decoup.processes import raise_if_stopped
 from decoup.progress import progress
 from decoup.sim import catalog
@@ -43,13 +44,15 @@ def dataset(store: ArtifactStore, ref: str):
 def load_frames(store: ArtifactStore, ref: str) -> dict:
     """Decode a dataset artifact into tensors (cached): pts [N, 1200, 9], static [N, 22], dynamic [N, 15],
     episode [N]."""
-    from decoup.viz.mcap_io import read_frames
-
     art = dataset(store, ref)
     key = hashlib.sha256(json.dumps(art.manifest["files"], sort_keys=True).encode()).hexdigest()[:16]
     cache = store.root / "cache" / f"vision-{key}.pt"
-    if cache.exists():
-        return torch.load(cache, weights_only=False) | {"dataset": art.id}
+    return cached(cache, lambda: _decode(art)) | {"dataset": art.id}
+
+
+def _decode(art) -> dict:
+    from decoup.viz.mcap_io import read_frames
+
     info = json.loads(art.file("info.json").read_text())
     pts, static, dynamic, episode = [], [], [], []
     for shard in info["shards"]:
@@ -61,9 +64,7 @@ def load_frames(store: ArtifactStore, ref: str) -> dict:
     data = dict(pts=torch.as_tensor(np.stack(pts), dtype=torch.float32),
                 static=torch.as_tensor(np.stack(static)), dynamic=torch.as_tensor(np.stack(dynamic)),
                 episode=torch.as_tensor(episode))
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    torch_save_atomic(data, cache)
-    return data | {"dataset": art.id}
+    return data
 
 
 def positions(fields) -> tuple[int, ...]:
@@ -184,6 +185,18 @@ def held_out_metrics(ensembles: dict, hx: torch.Tensor, hy: torch.Tensor) -> dic
     out["members"] = [dynamic_errors(members[m], hy) for m in range(members.shape[0])]
     out["handle_pos_spread_cm"] = float(spread[:, hp][:, :3].norm(dim=1).mean() * 100)
     return out
+
+
+def disk_needed(cfg) -> int:
+    """The tensor caches of its datasets, and room for its models."""
+    store = ArtifactStore(config.outputs_dir(cfg))
+    need = 20_000_000
+    for ref in (cfg.vision.dataset, cfg.vision.heldout_dataset):
+        try:
+            need += cache_bytes(store.resolve(DATASET, ref, verify=False)) if ref else 0
+        except UserError:  # named by check
+            pass
+    return need
 
 
 def check(cfg) -> list[str]:

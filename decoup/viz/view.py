@@ -33,6 +33,13 @@ def has_display() -> bool:
 
 
 def _view_rrd(p: Path) -> int:
+    from decoup.viz.recording import rrd_entities
+
+    try:  # rerun's own reader: the viewer would open a damaged file to an empty scene
+        rrd_entities(p)
+    except Exception as exc:  # noqa: BLE001 - rerun raises RuntimeError (or a panic's) on a bad file
+        raise UserError(f"{p} is not a readable rerun recording ({str(exc).splitlines()[0][:120]})",
+                        "record it again (decoup eval eval.record=N)") from None
     # `python -m rerun` is the viewer of the installed rerun-sdk, whether or not the venv's bin/ is on PATH.
     cmd = [sys.executable, "-m", "rerun", str(p)]
     if has_display():
