@@ -124,6 +124,18 @@ def cached(path: Path, build: Callable[[], Any]) -> Any:
     return data
 
 
+def require_finite(what: str, state_dicts: dict[str, dict], fix: str) -> None:
+    """Refuse to publish weights that hold NaN or inf (a diverged or empty training): every later stage would run
+    on them and fail far from the cause, or publish results of a policy that acts at random."""
+    import torch
+
+    bad = [f"{name}.{key}" for name, sd in state_dicts.items() for key, v in sd.items()
+           if torch.is_tensor(v) and v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        more = f" and {len(bad) - 2} more" if len(bad) > 2 else ""
+        raise UserError(f"{what}: weights are not finite ({', '.join(bad[:2])}{more}); nothing published", fix)
+
+
 CLOUD_BYTES = 1200 * 9 * 4  # a frame's point cloud as float32 in a tensor cache
 
 
@@ -262,6 +274,16 @@ class ArtifactStore:
             raise
 
     # ---- reading -------------------------------------------------------------------------------------
+    def published_by(self, kind: str, config: dict, parents: dict[str, str] | None = None) -> Artifact | None:
+        """The newest artifact of `kind` that a run of this configuration published (its resume flag aside), from
+        these parents where given."""
+        plain = lambda c: {k: v for k, v in c.items() if k != "resume"}  # noqa: E731
+        for art in reversed(self.list(kind)):
+            if plain(art.manifest.get("config", {})) == plain(config) and (
+                    parents is None or art.manifest.get("parents") == parents):
+                return art
+        return None
+
     def list(self, kind: str) -> list[Artifact]:
         """Complete artifacts of a stage, oldest first (temporary folders and folders without manifest skipped)."""
         stage_dir = self.root / kind

@@ -19,10 +19,20 @@ from pathlib import Path
 
 import torch
 
+from decoup import config
 from decoup.artifacts import disk_errors, sha256_file
 from decoup.errors import UserError
 
 FILES = "files.json"
+
+
+def finished(store, kind: str, cfg, say: Callable[[str], None], parents: dict[str, str] | None = None) -> bool:
+    """resume=true on a run that already published: say so and do nothing, rather than publish it again."""
+    done = store.published_by(kind, config.to_dict(cfg), parents) if cfg.resume else None
+    if done is not None:
+        say(f"resume=true: this run finished and published {kind} {done.id}; nothing to resume (run without "
+            "resume=true to run it again)")
+    return done is not None
 
 
 class Checkpointer:

@@ -6,6 +6,7 @@ before any stage does work.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -15,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from decoup import seeds
@@ -494,19 +496,62 @@ def _register_schema() -> None:
 
 
 def _one_line(exc: BaseException) -> str:
-    """Hydra/omegaconf errors span lines and hide the useful part in __cause__: make one line that names the key."""
+    """Hydra/omegaconf errors span lines and hide the useful part in their causes: make one line that names the
+    key, and where a config group's file set it (`In 'robot/mine'`), the file and the value it holds."""
+    import re
+
     lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
     msg = lines[0] if lines else type(exc).__name__
     if "Available options" in str(exc):
         i = lines.index(next(ln for ln in lines if ln.startswith("Available options")))
         opts = [ln for ln in lines[i + 1:] if not ln.startswith(("Config search path", "provider="))]
-        msg += f" (available: {', '.join(opts)})"
-    cause = exc.__cause__
-    if cause is not None:
-        clines = [ln.strip() for ln in str(cause).splitlines() if ln.strip()]
-        key = next((ln[len("full_key:"):].strip() for ln in clines if ln.startswith("full_key:")), "")
-        msg = f"{clines[0]}" + (f" (key '{key}')" if key else "")
-    return msg
+        return msg + f" (available: {', '.join(opts)})"
+    chain, e = [], exc
+    while e is not None and len(chain) < 8:
+        chain.append(e)
+        e = e.__cause__ or e.__context__
+    text = [ln.strip() for c in chain for ln in str(c).splitlines() if ln.strip()]
+    key = next((ln[len("full_key:"):].strip() for ln in text if ln.startswith("full_key:")), "")
+    deeper = [ln.strip() for c in chain[1:] for ln in str(c).splitlines() if ln.strip()]
+    what = next((ln for ln in deeper + text if not ln.startswith(("In '", "full_key:", "reference_type",
+                                                                    "object_type"))), msg)
+    group = re.match(r"In '([\w-]+)/([\w.-]+)'", msg)
+    where = CONF_DIR / group[1] / f"{group[2]}.yaml" if group else None
+    if where is not None and where.is_file() and not key:  # a list where the schema has a section, or the reverse
+        key = _mistyped(OmegaConf.load(where), OmegaConf.structured(Config).get(group[1]), f"{group[1]}.") or ""
+    if group and key.startswith(f"{group[1]}."):
+        held = ""
+        with contextlib.suppress(yaml.YAMLError, OSError):
+            node = OmegaConf.select(OmegaConf.load(where), key[len(group[1]) + 1:], default="<absent>")
+            value = repr(OmegaConf.to_container(node) if OmegaConf.is_config(node) else node)
+            held = f" holds {value if len(value) <= 60 else value[:57] + '...'}:"
+        return f"{where.relative_to(CONF_DIR.parent)}: {key[len(group[1]) + 1:]}{held} {what}"
+    return what + (f" (key '{key}')" if key else "") if len(chain) > 1 else msg
+
+
+def _yaml_problem(exc) -> str:
+    """`<file>, line N: <problem>` of a YAML error."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f"{mark.name}, line {mark.line + 1}: " if mark is not None else ""
+    return where + str(getattr(exc, "problem", None) or str(exc).splitlines()[0])
+
+
+def _mistyped(node, schema, prefix: str) -> str | None:
+    """The first key of a config file that holds a list where the schema has a section, or a section where it has
+    a list (omegaconf's merge error names neither)."""
+    if not isinstance(schema, DictConfig) or not isinstance(node, DictConfig):
+        return None
+    for k in node:
+        if k not in schema:
+            continue
+        mine, theirs = node._get_node(k), schema._get_node(k)
+        if isinstance(mine, ListConfig) != isinstance(theirs, ListConfig) and isinstance(
+                mine, ListConfig | DictConfig) and isinstance(theirs, ListConfig | DictConfig):
+            return f"{prefix}{k}"
+        deeper = _mistyped(mine, theirs, f"{prefix}{k}.")
+        if deeper:
+            return deeper
+    return None
 
 
 def _unparsable(overrides) -> str | None:
@@ -572,13 +617,19 @@ def load(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             cfg = compose(config_name="config", overrides=list(overrides))
+    except yaml.YAMLError as exc:  # a config file (a robot's, an experiment's) that is not YAML
+        raise UserError(f"bad config file: {_yaml_problem(exc)}", "fix the YAML at that line") from None
     except (HydraException, OmegaConfBaseException, ValueError) as exc:
         bad = _unparsable(overrides)
         if bad is not None:
             raise UserError(f"cannot parse the override {bad!r}",
                             "write key=value: numbers as rl.lr=3e-4, lists as eval.seeds=[0,1,2], text with spaces "
                             "or brackets in quotes as key='a b'") from None
-        raise UserError(f"bad configuration override: {_one_line(exc)}",
+        msg = _one_line(exc)
+        if msg.startswith("conf/"):  # a config group's file (a robot, an experiment) holds the wrong type
+            raise UserError(f"bad config file {msg}", f"fix that key in {msg.split(':')[0]} ('decoup config show' "
+                            "shows every key with a value of its type)") from None
+        raise UserError(f"bad configuration override: {msg}",
                         "see 'decoup config show' for the keys and their values") from None
     finally:
         GlobalHydra.instance().clear()

@@ -128,6 +128,12 @@ def test_missing_mesh_and_bad_file_are_one_line_errors(tmp_path, cache):
     assert_user_error(run_main("cabinets", "list", "cabinets.source=mjcf", f"cabinets.root={bad}", "--split", "test"),
                       "not valid XML")
     assert_user_error(run_main("cabinets", "list", "cabinets.source=mjcf", f"cabinets.root={path}"), "no train")
+    # a file of the other format: named, with the source that reads it
+    assert_user_error(run_main("cabinets", "list", "cabinets.source=urdf", f"cabinets.root={path}", "--split", "test"),
+                      "holds MJCF", "cabinets.source=mjcf")
+    urdf = urdf_fixture.write(tmp_path / "urdf")
+    assert_user_error(run_main("cabinets", "list", "cabinets.source=mjcf", f"cabinets.root={urdf}", "--split", "test"),
+                      "holds URDF", "cabinets.source=urdf")
     assert_user_error(run_main("cabinets", "list", "cabinets.source=mjcf", "--split", "test"), "cabinets.root")
 
 

@@ -104,3 +104,12 @@ def test_a_truncated_tensor_cache_is_rebuilt_not_trusted(tmp_path):
     again = cached(path, lambda: built.append(1) or dict(pts=torch.ones(3)))
     assert built == [1, 1] and torch.equal(again["pts"], data["pts"])
     assert torch.equal(cached(path, lambda: 1 / 0)["pts"], data["pts"])  # whole now: read, not rebuilt
+
+
+def test_weights_that_are_not_finite_are_never_published():
+    from decoup.artifacts import require_finite
+
+    good = {"w": torch.ones(3), "steps": torch.tensor(4)}
+    require_finite("train-il", {"model": good}, "lower il.lr")
+    with pytest.raises(UserError, match=r"train-il: weights are not finite \(model.b\); nothing published"):
+        require_finite("train-il", {"model": {**good, "b": torch.tensor([0.0, float("nan")])}}, "lower il.lr")

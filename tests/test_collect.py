@@ -73,6 +73,41 @@ def test_resume_keeps_complete_shards_and_redoes_the_partial_one(tmp_path):
     assert not list(art.path.glob("*.tmp"))
 
 
+def test_a_bit_flipped_finished_shard_is_refused_by_readers_and_collected_again_on_resume(tmp_path):
+    """A finished shard whose bytes changed after it was renamed into place (its sha256 is recorded beside it):
+    the readers and `decoup view` refuse it with one line, resume collects it again, and the dataset published is
+    the one an undisturbed run writes."""
+    from decoup.viz.mcap_io import DamagedShard
+
+    args = ["preset=smoke", f"outputs_dir={tmp_path}"]
+    cfg = config.load(args)
+    work = tmp_path / "collect" / ".work" / run_key(cfg)
+    work.mkdir(parents=True)
+    maker = ShardMaker(cfg, tmp_path)
+    try:
+        for i, eps in enumerate(shard_plan(cfg)):
+            maker.write(work / f"shard-{i:04d}.mcap", eps)
+    finally:
+        maker.close()
+    shard = work / "shard-0001.mcap"
+    good = shard.read_bytes()
+    flipped = bytearray(good)
+    flipped[len(good) // 2] ^= 0x10
+    shard.write_bytes(bytes(flipped))
+    with pytest.raises(DamagedShard, match="shard-0001.mcap is damaged"):
+        list(read_frames(shard))
+    assert_user_error(run_main("view", str(shard)), "not a readable MCAP file")
+    proc = run_cli("collect", *args, "resume=true")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "shard shard-0001.mcap is damaged" in proc.stderr and "resuming: 1 of 2 shards complete" in proc.stderr
+    art = ArtifactStore(tmp_path).resolve("dataset")
+    assert art.file("shard-0001.mcap").read_bytes() == good
+    assert not list(art.path.glob("*.mcap.sha256"))  # the records stay in the work folder
+    again = run_main("collect", *args, "resume=true")
+    assert again.returncode == 0 and "this run finished and published dataset" in again.stderr, again.stderr
+    assert len(ArtifactStore(tmp_path).list("dataset")) == 1
+
+
 def test_a_publish_that_fails_at_any_write_keeps_every_shard_for_resume(tmp_path, monkeypatch):
     """Disk full at each write of the publish (the shards into the artifact, info.json, the manifest): the command
     ends with one line, no artifact appears, and the same command with resume=true publishes the shards intact."""

@@ -82,6 +82,30 @@ def test_a_robot_file_naming_a_missing_frame_is_one_line(tmp_path, monkeypatch):
     assert "unusable" in listed.stdout and "fetch_broken" in listed.stdout and "xarm7_mobile" in listed.stdout
 
 
+@pytest.mark.parametrize("old,new,key,value", [
+    ("finger_range: [0.0, 0.04]", "finger_range: 0.04", "model.finger_range", "0.04"),
+    ("hand_offset: [-0.0824,", "hand_offset: [a,", "model.hand_offset[0]", "'a'"),
+    ("finger_joints: [", "finger_joints: {a: 1}\n  unused: [", "model.finger_joints", "{'a': 1}"),
+], ids=["number-for-list", "text-for-number", "section-for-list"])
+def test_a_wrongly_typed_robot_file_names_its_file_key_and_value(tmp_path, monkeypatch, old, new, key, value):
+    conf = tmp_path / "conf"
+    shutil.copytree(REPO / "conf", conf)
+    text = (conf / "robot" / "fetch.yaml").read_text().replace("name: fetch", "name: fetch_typo")
+    assert old in text
+    (conf / "robot" / "fetch_typo.yaml").write_text(text.replace(old, new, 1))
+    monkeypatch.setattr(config, "CONF_DIR", conf)
+    assert_user_error(run_main("robots", "check", "robot=fetch_typo"), "conf/robot/fetch_typo.yaml", key,
+                      f"holds {value}")
+
+
+def test_a_robot_file_that_is_not_yaml_is_one_line_naming_its_line(tmp_path, monkeypatch):
+    conf = tmp_path / "conf"
+    shutil.copytree(REPO / "conf", conf)
+    (conf / "robot" / "twice.yaml").write_text("name: twice\nname: again\n")
+    monkeypatch.setattr(config, "CONF_DIR", conf)
+    assert_user_error(run_main("robots", "check", "robot=twice"), "twice.yaml, line 2", "duplicate key")
+
+
 @pytest.mark.sim
 @pytest.mark.parametrize("name", ["fetch", "xarm7_mobile"])
 def test_each_robot_follows_the_oracle_and_its_cameras_see_the_cabinet(name, tmp_path):

@@ -98,7 +98,7 @@ def test_a_dataset_without_actions_and_other_misuse_are_refused(demos, tmp_path)
 
 
 def test_resume_continues_a_checkpoint_exactly(demos, capsys):
-    args = ["preset=smoke", f"outputs_dir={demos}", "il.algo=bcq", "il.checkpoint_every=3"]
+    args = ["preset=smoke", f"outputs_dir={demos}", "il.algo=bcq", "il.checkpoint_every=4"]
     store = ArtifactStore(demos)
 
     def train(*extra):
@@ -106,14 +106,16 @@ def test_resume_continues_a_checkpoint_exactly(demos, capsys):
         art = store.resolve("il-policy")
         return art, torch.load(art.file(il_policy.FILE), weights_only=False)["state_dict"]
 
-    first, _ = train("il.steps=3")  # stops at its checkpoint, as a killed run would
+    first, _ = train("il.steps=4")  # stops at its checkpoint, as a killed run would
     capsys.readouterr()
-    resumed, w_resumed = train("il.steps=6", "resume=true")
-    assert "resumed from ckpt-000000000003: 3 steps" in capsys.readouterr().err
-    straight, w_straight = train("il.steps=6")  # without resume=true: starts over
+    resumed, w_resumed = train("il.steps=8", "resume=true")
+    assert "resumed from ckpt-000000000004: 4 steps" in capsys.readouterr().err
+    straight, w_straight = train("il.steps=8")  # without resume=true: starts over
     assert first.manifest["run_key"] == resumed.manifest["run_key"] == straight.manifest["run_key"]
-    assert resumed.manifest["metrics"]["steps"] == straight.manifest["metrics"]["steps"] == 6
+    assert resumed.manifest["metrics"]["steps"] == straight.manifest["metrics"]["steps"] == 8
     assert all(torch.equal(w_resumed[k], w_straight[k]) for k in w_straight)
-    # Publishing a finished run again trains nothing and reports the training time its checkpoint carries.
-    again, _ = train("il.steps=6", "resume=true")
-    assert again.manifest["metrics"]["wall_s"] == straight.manifest["metrics"]["wall_s"] > 0
+    # resume=true on a finished run publishes nothing twice.
+    published = len(store.list("il-policy"))
+    again, _ = train("il.steps=8", "resume=true")
+    assert "this run finished and published il-policy" in capsys.readouterr().err
+    assert again.id == straight.id and len(store.list("il-policy")) == published

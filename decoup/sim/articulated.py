@@ -734,12 +734,35 @@ def load(src: Path, scale: float, cid: str, family: str) -> ArticulatedCabinet:
     return cab
 
 
+ROOT_TAGS = {"mjcf": "mujoco", "urdf": "robot"}
+
+
+def _require_format(path: Path, source: str) -> None:
+    """The file is what cabinets.source says (an MJCF file read as URDF loads nothing, or the wrong joints)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        tag = next(ET.iterparse(path, events=("start",)))[1].tag
+    except (ET.ParseError, StopIteration, OSError) as exc:
+        raise UserError(f"cabinets.root={path} is not valid XML ({exc})",
+                        "point it at an MJCF (.xml) or URDF (.urdf) file") from None
+    other = next((s for s, t in ROOT_TAGS.items() if t == tag and s != source), None)
+    if other is not None:
+        raise UserError(f"cabinets.root={path} holds {other.upper()} (<{tag}>), not {source.upper()}",
+                        f"pass cabinets.source={other}")
+    if tag != ROOT_TAGS[source]:
+        raise UserError(f"cabinets.root={path} is not {source.upper()} (its root element is <{tag}>, not "
+                        f"<{ROOT_TAGS[source]}>)", "point it at a cabinet file of that format")
+
+
 def select_files(root: Path, scale: float, ids: list[str], source: str = "mjcf") -> list[ArticulatedCabinet]:
     """`cabinets.source=mjcf|urdf`: one file, or every .xml (.urdf) of a folder; ids are the file stems."""
     files = [root] if root.is_file() else sorted(root.glob(f"*{FILE_SOURCES[source]}")) if root.is_dir() else []
     if not files:
         raise UserError(f"cabinets.root={root} holds no {source.upper()} file",
                         f"point it at a {FILE_SOURCES[source]} file or a folder of them")
+    for f in files if root.is_file() else ():
+        _require_format(f, source)
     by_id = {f.stem: f for f in files}
     unknown = [i for i in ids if i not in by_id]
     if unknown:

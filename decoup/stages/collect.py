@@ -24,6 +24,7 @@ from rich.console import Console
 
 from decoup import config, seeds
 from decoup.artifacts import DATASET, POLICY, ArtifactStore
+from decoup.checkpoint import finished
 from decoup.cost import Cost
 from decoup.errors import UserError
 from decoup.processes import claim
@@ -159,6 +160,8 @@ def run(cfg) -> int:
     check(cfg)
     console = Console(stderr=True)
     store = ArtifactStore(config.outputs_dir(cfg))
+    if finished(store, KIND, cfg, console.print, _parents(cfg, store)):
+        return 0
     work = store.root / "collect" / ".work" / run_key(cfg)
     with claim(work, "collect"):
         return _collect(cfg, store, work, console)
@@ -170,11 +173,12 @@ def _collect(cfg, store, work, console) -> int:
     work.mkdir(parents=True, exist_ok=True)
     for stale in work.glob("*.tmp"):  # a killed run's partial shard
         stale.unlink()
-    from decoup.viz.mcap_io import readable, shard_metadata
+    from decoup.viz.mcap_io import intact
 
-    for kept in sorted(work.glob("shard-*.mcap")):  # a complete name on a damaged file: redo it, never trust it
-        if not readable(kept) or "shard" not in shard_metadata(kept):
-            console.print(f"shard {kept.name} is damaged (truncated or unreadable): collecting it again")
+    for kept in sorted(work.glob("shard-*.mcap")):  # a complete name on a changed file: redo it, never trust it
+        if not intact(kept):
+            console.print(f"shard {kept.name} is damaged (its sha256 is not the one recorded when it was "
+                          "written): collecting it again")
             kept.unlink()
     plan = shard_plan(cfg)
     paths = [work / f"shard-{i:04d}.mcap" for i in range(len(plan))]
@@ -195,6 +199,10 @@ def _collect(cfg, store, work, console) -> int:
     return _publish(cfg, store, paths, plan, work, cost)
 
 
+def _parents(cfg, store) -> dict[str, str]:
+    return {} if cfg.collect.skill == "oracle" else {POLICY: store.resolve(POLICY, cfg.collect.skill, verify=False).id}
+
+
 def _link_or_copy(src: Path, dst: Path) -> None:
     try:
         os.link(src, dst)
@@ -203,20 +211,21 @@ def _link_or_copy(src: Path, dst: Path) -> None:
 
 
 def _publish(cfg, store, paths, plan, work, cost) -> int:
-    from decoup.viz.mcap_io import shard_metadata
+    from decoup.viz.mcap_io import DamagedShard, intact, shard_metadata
 
     shards, frames, successes = [], 0, 0
     for path, eps in zip(paths, plan):
+        if not intact(path):  # changed while the others were collected: never published under a fresh sha256
+            raise DamagedShard(path, "its sha256 is not the one recorded when it was written; resume=true "
+                               "collects it again")
         meta = shard_metadata(path)
         n = int(meta["shard"]["frames"])
         shards.append(dict(file=path.name, episodes=eps, frames=n))
         frames += n
         successes += sum(m.get("success") == "True" for k, m in meta.items() if k.startswith("episode-"))
     wall = cost.phases["episodes"].wall_s  # this invocation's collection, as the metrics always gave it
-    parents = {}
-    if cfg.collect.skill != "oracle":
-        parents[POLICY] = store.resolve(POLICY, cfg.collect.skill, verify=False).id
-    with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
+    with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg),
+                     parents=_parents(cfg, store)) as w:
         for path in paths:  # linked, not moved: a publish that fails (disk full, a kill) leaves the shards in place
             _link_or_copy(path, w.dir / path.name)
         (w.dir / "info.json").write_text(json.dumps(dict(

@@ -26,8 +26,8 @@ import torch
 from rich.console import Console
 
 from decoup import config, threads
-from decoup.artifacts import DATASET, ArtifactStore, cache_bytes, cached
-from decoup.checkpoint import Checkpointer
+from decoup.artifacts import DATASET, ArtifactStore, cache_bytes, cached, require_finite
+from decoup.checkpoint import Checkpointer, finished
 from decoup.cost import Cost
 from decoup.errors import UserError
 from decoup.il import policy as il_policy
@@ -217,6 +217,8 @@ class Trainer:
     def publish(self, store: ArtifactStore) -> str:
         cfg = self.cfg
         spec = il_policy.spec(cfg.il)
+        require_finite(f"train-il ({cfg.il.algo})", {"model": self.model.state_dict()},
+                       "lower il.lr, then train again")
         with store.write(il_policy.KIND, schema_version=il_policy.SCHEMA_VERSION, config=config.to_dict(cfg),
                          parents={DATASET: self.data["dataset"]}) as w:
             torch.save(dict(spec=spec, state_dict={k: v.cpu() for k, v in self.model.state_dict().items()}),
@@ -269,6 +271,9 @@ def run(cfg) -> int:
     console = Console(stderr=True)
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
+    if finished(store, il_policy.KIND, cfg, console.print,
+                {DATASET: store.resolve(DATASET, cfg.il.dataset, verify=False).id}):
+        return 0
     cost = Cost()
     with cost.phase("load", unit="frames") as phase:
         data = load_demos(store, cfg.il.dataset) | {"trained_on": trained_on}

@@ -23,8 +23,8 @@ import torch
 from rich.console import Console
 
 from decoup import config, seeds
-from decoup.artifacts import ArtifactStore
-from decoup.checkpoint import Checkpointer
+from decoup.artifacts import ArtifactStore, require_finite
+from decoup.checkpoint import Checkpointer, finished
 from decoup.cost import Cost
 from decoup.processes import claim, raise_if_stopped
 from decoup.progress import progress
@@ -280,6 +280,8 @@ class Trainer:
     def publish(self, store: ArtifactStore, layout) -> str:
         cfg, c = self.cfg, self.counters
         final = self.rows[-1] if self.rows else {}
+        require_finite("train-rl", {"actor": self.actor.state_dict()},
+                       "lower rl.lr and train again without resume=true (the checkpoints hold the same weights)")
         with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg)) as w:
             torch.save(dict(actor=self.actor.state_dict(), obs_dim=self.obs_dim, act_dim=self.act_dim,
                             hidden=list(cfg.rl.hidden), agent=cfg.rl.agent, state_layout=layout.version,
@@ -315,6 +317,8 @@ def run(cfg) -> int:
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
+    if finished(store, KIND, cfg, console.print):
+        return 0
     work = work_dir(cfg)
     with claim(work, "train-rl"):
         return _train(cfg, store, work, console)

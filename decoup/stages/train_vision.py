@@ -22,7 +22,8 @@ import torch
 from rich.console import Console
 
 from decoup import config, threads
-from decoup.artifacts import DATASET, ArtifactStore, cache_bytes, cached
+from decoup.artifacts import DATASET, ArtifactStore, cache_bytes, cached, require_finite
+from decoup.checkpoint import finished
 from decoup.cost import Cost
 from decoup.errors import UserError
 from decoup.processes import raise_if_stopped
@@ -220,6 +221,9 @@ def run(cfg) -> int:
     threads.for_learning()
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
+    if finished(store, KIND, cfg, Console(stderr=True).print,
+                {DATASET: store.resolve(DATASET, cfg.vision.dataset, verify=False).id}):
+        return 0
     cost = Cost()
     with cost.phase("load", unit="frames") as phase:
         data = load_frames(store, cfg.vision.dataset)
@@ -258,6 +262,8 @@ def run(cfg) -> int:
         with cost.phase("held-out errors", unit="frames") as phase:
             metrics |= held_out_metrics(ensembles, hx, hy)
             phase.count += len(hx)
+    require_finite("train-vision", {name: ens.state_dict() for name, ens in ensembles.items()},
+                   "lower vision.lr or check vision.val_fraction and the dataset's size, then train again")
     parents = {DATASET: data["dataset"]}
     with store.write(KIND, schema_version=SCHEMA_VERSION, config=config.to_dict(cfg), parents=parents) as w:
         for name, ens in ensembles.items():

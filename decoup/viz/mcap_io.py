@@ -7,7 +7,9 @@ observation, the reward and terminated/truncated it earned, and the robot's stat
 input); it is written just before the frame's `/object_state`, which closes a frame.
 
 Writing goes to `<name>.<random>.tmp` (one per writer) and is renamed when the shard is finished: a shard file
-without `.tmp` is complete.
+without `.tmp` is complete. Its sha256 is recorded beside it (`<name>.sha256`, written before the rename) so that a
+resumed collection can tell a finished shard from one damaged since (`intact`); the readers validate each chunk's
+CRC, so a damaged shard that got past that is one error naming the file, never a decoder's traceback.
 """
 
 from __future__ import annotations
@@ -15,12 +17,14 @@ from __future__ import annotations
 import base64
 import json
 import os
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from decoup.artifacts import tmp_path
+from decoup.artifacts import sha256_file, tmp_path, write_json_atomic
+from decoup.errors import UserError
 
 FLOAT32, UINT8 = 7, 1  # foxglove.NumericType
 POINT_FIELDS = [("x", 0, FLOAT32), ("y", 4, FLOAT32), ("z", 8, FLOAT32), ("red", 12, UINT8), ("green", 13, UINT8),
@@ -162,20 +166,57 @@ class ShardWriter:
         os.fsync(self._f.fileno())
         self._f.close()
         if exc_type is None:
+            write_json_atomic(digest_path(self.path), {"sha256": sha256_file(self.tmp)})
             os.replace(self.tmp, self.path)
         else:
             self.tmp.unlink(missing_ok=True)
         return False
 
 
+def digest_path(path: Path) -> Path:
+    return Path(path).with_name(Path(path).name + ".sha256")
+
+
+def intact(path: Path) -> bool:
+    """Is this finished shard the file its writer renamed into place (the recorded sha256 matches)?"""
+    try:
+        return json.loads(digest_path(path).read_text())["sha256"] == sha256_file(path)
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+class DamagedShard(UserError):
+    def __init__(self, path: Path, why: str):
+        super().__init__(f"{path} is damaged ({why})", "collect it again (decoup collect with the same settings; "
+                         "a dataset artifact that fails its sha256 check is refused, delete it)")
+
+
+def _read_errors() -> tuple[type[Exception], ...]:
+    """What a damaged file raises from the reader (chunks are zstd-compressed: a flipped bit in one usually fails
+    decompression before its CRC is checked)."""
+    from mcap.exceptions import McapError
+    from zstandard import ZstdError
+
+    return McapError, ZstdError, ValueError, KeyError, TypeError, EOFError, OSError, struct.error
+
+
 def read_frames(path: Path) -> Iterator[dict]:
     """Frames of a shard in order: {t_ns, episode, step, xyz, rgb, mask, state: {field: array}}, and in
-    demonstration shards action: {action, reward, terminated, truncated, robot_state}."""
+    demonstration shards action: {action, reward, terminated, truncated, robot_state}. A chunk that fails its CRC,
+    or a message that does not decode, raises DamagedShard."""
+    try:
+        yield from _frames(path)
+    except _read_errors() as exc:
+        first = str(exc).splitlines()[0][:100] if str(exc) else ""
+        raise DamagedShard(path, f"{type(exc).__name__}: {first}") from exc
+
+
+def _frames(path: Path) -> Iterator[dict]:
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
         points, action = None, None
-        for schema, channel, message in make_reader(f).iter_messages():
+        for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages():
             msg = json.loads(message.data)
             if channel.topic == "/robot/points":
                 points = decode_points(base64.b64decode(msg["data"]))
@@ -200,14 +241,17 @@ def shard_metadata(path: Path) -> dict[str, dict]:
         return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
 
 
-def readable(path: Path) -> bool:
-    """Does the file read back as a complete MCAP file (summary and metadata)? False for a truncated or foreign one."""
-    import struct
-
-    from mcap.exceptions import McapError
+def readable(path: Path, data: bool = False) -> bool:
+    """Does the file read back as a complete MCAP file (summary and metadata, and with data=True every message
+    through its chunk's CRC)? False for a truncated, damaged or foreign one."""
+    from mcap.reader import make_reader
 
     try:
         shard_metadata(path)
+        if data:
+            with open(path, "rb") as f:
+                for _ in make_reader(f, validate_crcs=True).iter_messages():
+                    pass
         return True
-    except (McapError, struct.error, ValueError, OSError, EOFError):
+    except _read_errors():
         return False

@@ -57,7 +57,7 @@ def _view_mcap(p: Path) -> int:
     from decoup.viz.mcap_io import readable
     from decoup.viz.recording import mcap_summary
 
-    if not readable(p):
+    if not readable(p, data=True):  # every chunk through its CRC, not only the summary
         raise UserError(f"{p} is not a readable MCAP file (truncated or damaged)", "record it again (decoup eval "
                         "eval.record=N or decoup collect)")
     channels = ", ".join(f"{topic} ({c['schema']}, {c['messages']})" for topic, c in mcap_summary(p).items())
