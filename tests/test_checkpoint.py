@@ -107,6 +107,8 @@ def test_a_truncated_tensor_cache_is_rebuilt_not_trusted(tmp_path):
 
 
 def test_weights_that_are_not_finite_are_never_published():
+    import torch
+
     from decoup.artifacts import require_finite
 
     good = {"w": torch.ones(3), "steps": torch.tensor(4)}
