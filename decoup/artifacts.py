@@ -275,9 +275,9 @@ class ArtifactStore:
 
     # ---- reading -------------------------------------------------------------------------------------
     def published_by(self, kind: str, config: dict, parents: dict[str, str] | None = None) -> Artifact | None:
-        """The newest artifact of `kind` that a run of this configuration published (its resume flag aside), from
-        these parents where given."""
-        plain = lambda c: {k: v for k, v in c.items() if k != "resume"}  # noqa: E731
+        """The newest artifact of `kind` that a run of this configuration published (its resume flag and where the
+        store lives aside), from these parents where given."""
+        plain = lambda c: {k: v for k, v in c.items() if k not in ("resume", "outputs_dir")}  # noqa: E731
         for art in reversed(self.list(kind)):
             if plain(art.manifest.get("config", {})) == plain(config) and (
                     parents is None or art.manifest.get("parents") == parents):

@@ -26,9 +26,16 @@ from decoup.errors import UserError
 FILES = "files.json"
 
 
-def finished(store, kind: str, cfg, say: Callable[[str], None], parents: dict[str, str] | None = None) -> bool:
-    """resume=true on a run that already published: say so and do nothing, rather than publish it again."""
+def finished(store, kind: str, cfg, say: Callable[[str], None], parents: dict[str, str] | None = None,
+             work: Path | None = None) -> bool:
+    """resume=true on a run that already published: say so and do nothing, rather than publish it again. A run of
+    the same configuration stopped since (`work`, its checkpoints or shards, holds files newer than the artifact) is
+    resumed instead."""
     done = store.published_by(kind, config.to_dict(cfg), parents) if cfg.resume else None
+    if done is not None and work is not None and work.is_dir():
+        published = (done.path / "manifest.json").stat().st_mtime
+        if any(p.stat().st_mtime > published for p in work.rglob("*") if p.is_file()):
+            done = None
     if done is not None:
         say(f"resume=true: this run finished and published {kind} {done.id}; nothing to resume (run without "
             "resume=true to run it again)")

@@ -94,6 +94,7 @@ class RobotModelConfig:
 
     urdf: str = ""  # a URDF under mani_skill's assets (e.g. robots/fetch/fetch.urdf), or an absolute path
     graft: dict[str, str] = field(default_factory=dict)  # another arm on the body, the hand on its flange (robots.py)
+    package_dirs: list[str] = field(default_factory=list)  # folders holding ROS packages (package:// meshes)
     base_joints: list[str] = field(default_factory=list)  # x, y, yaw, lift: the QP's base group
     arm_joints: list[str] = field(default_factory=list)  # the QP's arm group
     finger_joints: list[str] = field(default_factory=list)  # two prismatic fingers
@@ -458,7 +459,7 @@ RANGES = {
     "controller.omega2": POSITIVE,
     "sim.num_envs": COUNT, "sim.max_episode_steps": COUNT, "sim.open_extent": Range(0, 1, lo_open=True),
     "preview.cols": COUNT, "preview.size": COUNT, "oracle.episodes_per_cabinet": COUNT,
-    "rl.total_steps": COUNT, "rl.warmup_steps": NONNEG, "rl.frames_per_batch": COUNT, "rl.utd": NONNEG,
+    "rl.total_steps": COUNT, "rl.warmup_steps": NONNEG, "rl.frames_per_batch": COUNT, "rl.utd": POSITIVE,
     "rl.batch_size": COUNT, "rl.buffer_size": COUNT, "rl.hidden": WIDTHS, "rl.lr": POSITIVE, "rl.gamma": FRACTION,
     "rl.tau": Range(0, 1, lo_open=True), "rl.alpha_init": POSITIVE, "rl.reward_shift": ANY,
     "rl.demo_episodes": NONNEG, "rl.demo_ratio": Range(0, 1, hi_open=True), "rl.handle_offset_noise": NONNEG,

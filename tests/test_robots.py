@@ -1,6 +1,9 @@
 """Robots as data: every robot file's rest pose puts the hand where the floating gripper starts, Fetch's base on
 Fetch's own kinematics never slides sideways in the QP, the xArm7 graft keeps the Panda hand and drops the Panda
-arm, a robot file naming a missing frame is one line (exit 2), and (sim) each robot follows the skill."""
+arm, a robot file naming a missing frame is one line (exit 2), and (sim) each robot follows the skill. A robot
+from a ROS description package: its package:// meshes resolve as ROS tools resolve them, a missing one is one line
+naming it, a file without a rest pose gets one from `decoup robots check` (and a pointer there from every other
+command), and (sim) the package's arm grafted onto the mobile base passes the check."""
 
 from __future__ import annotations
 
@@ -10,11 +13,14 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+import yaml
 
 from decoup import config
 from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import WholeBodyController
+from decoup.errors import UserError
 from decoup.sim import robot_check, robots
+from tests import ros_package_fixture as ros
 from tests.conftest import REPO, assert_user_error, run_cli, run_main
 
 NAMES = robots.names()
@@ -140,3 +146,115 @@ def test_a_robot_drawn_with_its_collision_geometry_keeps_every_shape_that_hides_
     # No collision geometry: its meshes stay, so it still hides what it hides.
     assert links["b"].find("visual/geometry/mesh").get("filename") == "/m/b.glb"
     assert not links["c"].findall("visual")
+
+
+def _conf(tmp_path, monkeypatch):
+    """A copy of the configuration folder, the one this process reads."""
+    conf = tmp_path / "conf"
+    shutil.copytree(REPO / "conf", conf)
+    monkeypatch.setattr(config, "CONF_DIR", conf)
+    return conf
+
+
+def _mesh_files(urdf) -> list[str]:
+    return [el.get("filename") for el in ET.parse(urdf).getroot().iter("mesh")]
+
+
+def _printed_rest(stdout: str) -> dict:
+    """The `rest:` line `decoup robots check` prints for a file without one, read as YAML."""
+    (line,) = [ln for ln in stdout.splitlines() if ln.strip().startswith("rest:")]
+    return yaml.safe_load(line.strip())["rest"]
+
+
+def test_package_meshes_resolve_the_way_ros_tools_do(tmp_path, monkeypatch):
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    # The package the URDF sits in: found walking up, by its folder's name or by its package.xml's <name>.
+    for root, folder in ((tmp_path / "ws" / "src", ros.PACKAGE), (tmp_path / "clone", "arm-main")):
+        urdf = ros.write_package(root, folder=folder)
+        meshes = _mesh_files(robots.robot_urdf(str(urdf)))
+        assert len(meshes) == 16 and all(m.startswith(str((root / folder / "meshes").resolve())) for m in meshes)
+    # A URDF outside its package: found through model.package_dirs (a folder holding packages, crawled for the
+    # package.xml naming it, as rospack crawls), or ROS_PACKAGE_PATH; nowhere is one line naming the package.
+    loose = tmp_path / "loose" / "arm.urdf"
+    loose.parent.mkdir()
+    shutil.copy(tmp_path / "clone" / "arm-main" / "urdf" / "ros_arm.urdf", loose)
+    with pytest.raises(UserError, match=f"no package '{ros.PACKAGE}'.*model.package_dirs in conf/robot/mine.yaml"):
+        robots.robot_urdf(str(loose), robot="mine")
+    found = _mesh_files(robots.robot_urdf(str(loose), package_dirs=(str(tmp_path / "clone"),)))
+    assert all(m.startswith(str((tmp_path / "clone" / "arm-main").resolve())) for m in found)
+    monkeypatch.setenv("ROS_PACKAGE_PATH", f"{tmp_path / 'not_there'}:{tmp_path / 'ws' / 'src'}")
+    found = _mesh_files(robots.robot_urdf(str(loose)))
+    assert all(m.startswith(str((tmp_path / "ws" / "src" / ros.PACKAGE).resolve())) for m in found)
+    with pytest.raises(UserError, match="model.package_dirs names .*not_there, not a folder"):
+        robots.robot_urdf(str(loose), package_dirs=(str(tmp_path / "not_there"),))
+    # Relative, file:// and absolute names: from the URDF's folder, as they are.
+    box = ros.write_stl(tmp_path / "loose" / "box.stl", ros.box_triangles(0.1))
+    for name in ("box.stl", f"file://{box}", str(box)):
+        assert robots.resolve_urdf_file(name, loose) == box
+    # SAPIEN's own search, kept: a folder named as the package beside one the URDF sits in.
+    assert robots.find_package("loose", tmp_path / "ws" / "src" / "x.urdf") == (tmp_path / "loose").resolve()
+
+
+def test_a_missing_mesh_is_one_line_naming_it_its_urdf_and_the_fix(tmp_path, monkeypatch):
+    conf = _conf(tmp_path, monkeypatch)
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    urdf = ros.write_package(tmp_path / "ws" / "src")
+    ros.robot_file(conf, "ros_arm", urdf)
+    mesh = urdf.parent.parent / "meshes" / "collision" / "link3.stl"
+    mesh.unlink()
+    assert_user_error(run_main("robots", "check", "robot=ros_arm"), "robot 'ros_arm'", f"mesh file {mesh}",
+                      f"{urdf} names it package://{ros.PACKAGE}/meshes/collision/link3.stl", "restore the file")
+    # The URDF away from its package: the line names the package and the key that finds it.
+    loose = tmp_path / "loose" / "arm.urdf"
+    loose.parent.mkdir()
+    shutil.copy(urdf, loose)
+    ros.robot_file(conf, "ros_loose", loose)
+    assert_user_error(run_main("robots", "check", "robot=ros_loose"), f"no package '{ros.PACKAGE}'",
+                      "model.package_dirs in conf/robot/ros_loose.yaml")
+
+
+def test_a_robot_file_without_rest_gets_an_ik_one_from_the_check_and_a_pointer_there_elsewhere(tmp_path,
+                                                                                                  monkeypatch):
+    conf = _conf(tmp_path, monkeypatch)
+    data = yaml.safe_load((conf / "robot" / "xarm7_mobile.yaml").read_text())
+    data["name"] = "xarm7_new"
+    del data["model"]["rest"]
+    path = conf / "robot" / "xarm7_new.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    for command in (("eval", "--agent", "robot"), ("train-rl",), ("collect",)):
+        assert_user_error(run_main(*command, "robot=xarm7_new", "--check"),
+                          "robot 'xarm7_new': conf/robot/xarm7_new.yaml has no model.rest",
+                          "run decoup robots check robot=xarm7_new")
+    proc = run_main("robots", "check", "robot=xarm7_new")
+    assert_user_error(proc, "conf/robot/xarm7_new.yaml has no model.rest", "paste the rest: line")
+    rest = _printed_rest(proc.stdout)
+    lift_and_arm = ["linear_actuator_height", *data["model"]["arm_joints"]]
+    assert list(rest) == lift_and_arm and all(isinstance(v, float) for v in rest.values())
+    # Pasted into the file, the robot loads and its rest pose puts the hand at the floating gripper's start.
+    ros.add_rest(path, rest)
+    model = robots.model_of(config.load(["robot=xarm7_new"]))
+    cm, deg = robot_check.rest_error(RobotKinematics(model), model)
+    assert cm < 0.5 and deg < 1.0, (cm, deg)
+    # A rest pose lacking a joint: the same, naming the joint.
+    ros.add_rest(path, {k: v for k, v in rest.items() if k != "joint4"})
+    assert_user_error(run_main("eval", "--agent", "robot", "robot=xarm7_new", "--check"), "model.rest lacks joint4",
+                      "decoup robots check robot=xarm7_new")
+
+
+@pytest.mark.sim
+def test_an_arm_from_a_ros_package_grafted_onto_the_mobile_base_passes_the_check(tmp_path, monkeypatch):
+    conf = _conf(tmp_path, monkeypatch)
+    monkeypatch.setenv("DECOUP_CONF", str(conf))  # the same configuration for the check's own process
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    urdf = ros.write_package(tmp_path / "ws" / "src")
+    path = ros.robot_file(conf, "ros_arm_mobile", urdf)
+    # A new robot's file: the check finds its rest pose, the file takes it, the check passes.
+    first = run_main("robots", "check", "robot=ros_arm_mobile")
+    assert_user_error(first, "has no model.rest")
+    ros.add_rest(path, _printed_rest(first.stdout))
+    check = run_cli("robots", "check", "robot=ros_arm_mobile")
+    assert check.returncode == 0 and "robot ros_arm_mobile: ready" in check.stdout, check.stderr[-2000:]
+    # One of its meshes gone (a visual one: the cameras draw collision geometry, and still it is checked).
+    mesh = urdf.parent.parent / "meshes" / "visual" / "link5.stl"
+    mesh.unlink()
+    assert_user_error(run_main("robots", "check", "robot=ros_arm_mobile"), f"mesh file {mesh}", str(urdf))

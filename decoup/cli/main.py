@@ -159,9 +159,11 @@ def cmd_robots_list(args):
 
 
 def cmd_robots_check(args):
-    from decoup.sim import robot_check
+    from decoup.sim import robot_check, robots
 
-    return robot_check.check(_load(args))
+    with robots.rest_optional():  # a new robot's file may lack its rest pose: the check finds one
+        cfg = _load(args)
+    return robot_check.check(cfg)
 
 
 def cmd_cabinets_list(args):
@@ -421,8 +423,10 @@ def guarded(command: str | None, work: Callable[[], int | None]) -> int:
             code = 130
         else:
             where = f" writing {exc.filename}" if exc.filename else ""
+            again = "rerun with resume=true (finished shards and checkpoints are kept)" if \
+                INTERRUPTED.get(command) == RESUMABLE else "run the same command again (nothing was published)"
             sys.stderr.write(f"decoup: error: {exc.strerror}{where}; free space or point outputs_dir= elsewhere, "
-                             "then rerun with resume=true (finished shards and checkpoints are kept)\n")
+                             f"then {again}\n")
             code = 2
     except Exception:
         if not STOP:

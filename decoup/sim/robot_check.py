@@ -53,7 +53,11 @@ def rest_error(kin, model) -> tuple[float, float]:
 
 def check(cfg) -> int:
     """The URDF loads in placo and SAPIEN, its frames exist, the rest pose puts the hand at the floating gripper's
-    start, and the body cameras see the cabinet. One line per check; exit 2 with the first failure's fix."""
+    start, and the body cameras see the cabinet. One line per check; exit 2 with the first failure's fix. A file
+    without a rest pose (a new robot's) gets one found by IK, printed as the line to paste into it.
+
+    `cfg` is composed inside `robots.rest_optional()` (the command line does), so that a robot file lacking its rest
+    pose reaches this check rather than the refusal every other command gives it."""
     import torch
     from rich.console import Console
 
@@ -61,10 +65,13 @@ def check(cfg) -> int:
     from decoup.sim.env import make_env
 
     console = Console()
-    model = robots.model_of(cfg)  # the file's shape and its names in the URDF
-    console.print(f"robot {model.name}: {model.urdf_path()} (file and names: ok)")
+    with robots.rest_optional():
+        model = robots.model_of(cfg)  # the file's shape, its names and its meshes in the URDF
+    console.print(f"robot {model.name}: {model.urdf_path()} (file, names and meshes: ok)")
     kin = RobotKinematics(model)
     console.print(f"placo: loads, {len(kin.joints)} QP joints")
+    if model.missing_rest:
+        print_ik_rest(kin, model)
     cm, deg = rest_error(kin, model)
     if cm > REST_TOL_CM or deg > REST_TOL_DEG:
         raise UserError(f"robot '{model.name}': its rest pose puts the hand {cm:.1f} cm / {deg:.1f} deg from the "
@@ -104,9 +111,41 @@ def check(cfg) -> int:
     return 0
 
 
+def print_ik_rest(kin, model) -> None:
+    """A robot file without (all of) its rest pose: the IK one, printed as the YAML line to paste under the file's
+    `model:`, then exit 2 (the other commands refuse the file until it has one)."""
+    where = f"conf/robot/{model.name}.yaml"
+    rest = ik_rest(kin, model)
+    if rest is None:
+        raise UserError(f"robot '{model.name}': {where} has no complete model.rest, and IK finds no pose putting the "
+                        "hand at the floating gripper's start", "check model.hand_link, model.hand_offset and the "
+                        "arm's reach (the start is decoup/sim/floating_gripper.py's HAND_REST_IN_BASE)")
+    # Plain print, not the console: a rest line wider than the terminal must stay one line to paste.
+    print(f"rest pose: {where} has {'an incomplete one' if model.rest else 'none'}; IK on its URDF puts the hand at "
+          "the floating gripper's start with this line, to paste under the file's model: section", flush=True)
+    print(f"  rest: {rest_yaml(rest)}", flush=True)
+    missing = "no model.rest" if not model.rest else f"no rest position for {model.missing_rest[0]}"
+    raise UserError(f"robot '{model.name}': {where} has {missing}",
+                    "paste the rest: line printed above under its model: section, then run decoup robots check "
+                    f"robot={model.name} again")
+
+
+def rest_yaml(rest: dict[str, float]) -> str:
+    """A rest pose as the robot files write it: a YAML flow mapping, 4 decimals."""
+    return "{" + ", ".join(f"{j}: {v:.4f}" for j, v in rest.items()) + "}"
+
+
 def suggest_rest(kin, model, tries: int = 300) -> str:
+    """The IK rest pose (ik_rest) written as the robot file's `rest`, or why there is none."""
+    rest = ik_rest(kin, model, tries)
+    if rest is None:
+        return "(no IK solution found: the start pose may be out of this robot's reach)"
+    return rest_yaml(rest)
+
+
+def ik_rest(kin, model, tries: int = 300) -> dict[str, float] | None:
     """Lift and arm positions that put the hand at the floating gripper's start (IK from random starts, the one
-    farthest from its joint limits), written as the robot file's `rest`."""
+    farthest from its joint limits); None when no start converges."""
     from decoup.sim.floating_gripper import HAND_REST_IN_BASE, ROOT_ROT
 
     T = np.eye(4)
@@ -127,5 +166,5 @@ def suggest_rest(kin, model, tries: int = 300) -> str:
         if best is None or margin > best[0]:
             best = (margin, qq)
     if best is None:
-        return "(no IK solution found: the start pose may be out of this robot's reach)"
-    return "{" + ", ".join(f"{j}: {v:.4f}" for j, v in zip(model.lift_and_arm, best[1][3:])) + "}"
+        return None
+    return {j: float(v) for j, v in zip(model.lift_and_arm, best[1][3:])}

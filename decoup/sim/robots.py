@@ -7,10 +7,14 @@ Everything robot-specific the code needs comes from `RobotModel`; `decoup robots
 checks a new robot needs (the URDF loads in SAPIEN and placo, the frames exist, the rest pose reaches the start,
 the cameras see the cabinet).
 
-URDFs. Mesh references become absolute paths (the shipped mobile Panda's `.dae` visuals, which are not shipped,
-become the shipped `.glb` of the same name), written once into the cache. A `graft` puts another arm on a robot's
-body, its own hand moved onto that arm's flange (the xArm7 with the Panda hand on the mobile Panda's base),
-generated from the shipped files the same way.
+URDFs. Every file a URDF names (meshes, visual and collision) becomes an absolute path, resolved as ROS tools
+resolve it: `package://<pkg>/<path>` inside the package's folder (the folder the URDF sits in named <pkg> or whose
+package.xml says so, then `model.package_dirs`, then ROS_PACKAGE_PATH, then, as SAPIEN's own loader looks, a folder
+<pkg> beside one the URDF sits in), other paths from the URDF's folder. A file that is not there is one line naming
+it, before SAPIEN (which would end in a C++ traceback) reads the URDF. The shipped mobile Panda's `.dae` visuals,
+which are not shipped, become the shipped `.glb` of the same name. The result is written once into the cache. A
+`graft` puts another arm on a robot's body, its own hand moved onto that arm's flange (the xArm7 with the Panda hand
+on the mobile Panda's base), generated from the shipped files the same way.
 
 Action (normalized to [-1, 1]): velocity targets of the base group and the arm, then the two finger position
 targets, the floating gripper's finger range mapped onto the robot's (`finger_range`).
@@ -18,10 +22,12 @@ targets, the floating gripper's finger range mapped onto the robot's (`finger_ra
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
 import xml.etree.ElementTree as ET
+from contextvars import ContextVar
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -38,6 +44,19 @@ VEL_CAP_MARGIN = 0.95
 # Three cameras on the base (robot.camera.position), looking forward and down, yawed -40 / 0 / +40 degrees.
 CAMERA_PITCH, CAMERA_YAWS = 0.45, (-0.7, 0.0, 0.7)
 N_PAD_POINTS = 10  # per finger, ManiSkill1's count
+# Inside `rest_optional()` a robot file may lack (part of) its rest pose: `decoup robots check` finds one by IK.
+_REST_OPTIONAL: ContextVar[bool] = ContextVar("rest_optional", default=False)
+
+
+@contextlib.contextmanager
+def rest_optional():
+    """Robot files read inside this block may leave out model.rest (`decoup robots check` computes it); everywhere
+    else a missing rest pose is refused, since the robot cannot start without one."""
+    token = _REST_OPTIONAL.set(True)
+    try:
+        yield
+    finally:
+        _REST_OPTIONAL.reset(token)
 
 
 def conf_dir() -> Path:
@@ -56,6 +75,7 @@ class RobotModel:
     name: str
     urdf: str
     graft: tuple[tuple[str, str], ...]
+    package_dirs: tuple[str, ...]
     base_joints: tuple[str, ...]
     arm_joints: tuple[str, ...]
     finger_joints: tuple[str, ...]
@@ -72,6 +92,7 @@ class RobotModel:
     def from_config(cls, robot_cfg) -> RobotModel:
         m = robot_cfg.model
         model = cls(name=str(robot_cfg.name), urdf=str(m.urdf), graft=tuple(sorted(dict(m.graft).items())),
+                    package_dirs=tuple(str(d) for d in m.package_dirs),
                     base_joints=tuple(m.base_joints), arm_joints=tuple(m.arm_joints),
                     finger_joints=tuple(m.finger_joints), finger_links=tuple(m.finger_links),
                     finger_pads=tuple(tuple(float(x) for x in p) for p in m.finger_pads),
@@ -105,11 +126,12 @@ class RobotModel:
             problems.append("model.hand_offset needs 7 numbers (x y z qw qx qy qz)")
         if not self.camera_mount:
             problems.append("no model.camera_mount")
-        missing = [j for j in self.lift_and_arm if j not in dict(self.rest)]
-        if missing:
-            problems.append(f"model.rest lacks {missing[0]}")
         if problems:
             raise UserError(f"robot '{self.name}': {problems[0]}", fix)
+        if self.missing_rest and not _REST_OPTIONAL.get():
+            what = f"{where} has no model.rest" if not self.rest else f"model.rest lacks {self.missing_rest[0]}"
+            raise UserError(f"robot '{self.name}': {what}", f"run decoup robots check robot={self.name}: it finds a "
+                            f"rest pose by IK and prints it to paste into {where}")
 
     # ---- derived ------------------------------------------------------------------------------------------
     @property
@@ -120,6 +142,11 @@ class RobotModel:
     @property
     def lift_and_arm(self) -> tuple[str, ...]:
         return self.base_joints[3:] + self.arm_joints
+
+    @property
+    def missing_rest(self) -> tuple[str, ...]:
+        """The lift and arm joints the file's rest pose leaves out."""
+        return tuple(j for j in self.lift_and_arm if j not in dict(self.rest))
 
     @property
     def dof(self) -> int:
@@ -153,7 +180,7 @@ class RobotModel:
         return np.stack([np.linspace(p[:3], p[3:], N_PAD_POINTS) for p in self.finger_pads])
 
     def urdf_path(self) -> Path:
-        return robot_urdf(self.urdf, self.graft)
+        return robot_urdf(self.urdf, self.graft, self.package_dirs, robot=self.name)
 
     def check_urdf(self) -> None:
         """Every joint and link the file names exists in the URDF (an XML read, no simulator)."""
@@ -206,28 +233,168 @@ def cached_text_file(stem: str, suffix: str, text: str) -> Path:
     return out
 
 
-def source_urdf(ref: str) -> Path:
-    """A URDF named relative to mani_skill's assets, or an absolute path."""
+def assets_dir() -> Path:
+    """mani_skill's PACKAGE_ASSET_DIR, without importing mani_skill (seconds) when only a configuration is checked."""
     import importlib.util
 
-    # mani_skill's PACKAGE_ASSET_DIR, without importing mani_skill (seconds) when only a configuration is checked
-    assets = Path(list(importlib.util.find_spec("mani_skill").submodule_search_locations)[0]) / "assets"
-    path = Path(ref) if Path(ref).is_absolute() else assets / ref
+    return Path(list(importlib.util.find_spec("mani_skill").submodule_search_locations)[0]) / "assets"
+
+
+def source_urdf(ref: str) -> Path:
+    """A URDF named relative to mani_skill's assets, or an absolute path."""
+    path = Path(ref) if Path(ref).is_absolute() else assets_dir() / ref
     if not path.is_file():
         raise UserError(f"robot URDF {path} not found", "set model.urdf to a file under mani_skill's assets "
                                                         "(e.g. robots/fetch/fetch.urdf) or an absolute path")
     return path
 
 
-def corrected_urdf_text(text: str, base: Path) -> str:
-    """Absolute mesh paths; `.dae` visuals replaced by the shipped `.glb` of the same name where one exists."""
-    def fix(m: re.Match) -> str:
-        path = base / m.group(1).removeprefix("package://")
-        if path.suffix == ".dae" and path.with_suffix(".glb").exists():
-            path = path.with_suffix(".glb")
-        return f'filename="{path}"'
+# ---- files a URDF names ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class UrdfFile:
+    """A file a URDF names: the tag naming it (mesh, texture), the name as written, the URDF, and where it
+    resolves (None: a `package://` whose package was found nowhere)."""
 
-    return re.sub(r'filename="([^"]+)"', fix, text)
+    tag: str
+    name: str
+    urdf: Path
+    path: Path | None
+
+
+# a `filename="..."` attribute (of a mesh, a texture), either quote
+_FILENAME = re.compile(r"""(\bfilename=)(["'])(.*?)\2""", re.S)
+
+
+def search_dirs(package_dirs: tuple[str, ...] = (), robot: str = "") -> tuple[Path, ...]:
+    """The folders searched for ROS packages after the URDF's own: the robot file's model.package_dirs (absolute,
+    ~ and $VARS expanded, or under mani_skill's assets as model.urdf is), then ROS_PACKAGE_PATH's entries (those
+    that exist, as rospack skips the others)."""
+    out = []
+    for entry in package_dirs:
+        path = Path(os.path.expandvars(entry)).expanduser()
+        path = path if path.is_absolute() else assets_dir() / path
+        if not path.is_dir():
+            who = f"robot '{robot}': " if robot else ""
+            raise UserError(f"{who}model.package_dirs names {path}, not a folder",
+                            "list folders holding ROS packages (or the packages' own folders), absolute or under "
+                            "mani_skill's assets")
+        out.append(path.resolve())
+    for entry in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
+        if entry and Path(entry).expanduser().is_dir():
+            out.append(Path(entry).expanduser().resolve())
+    return tuple(out)
+
+
+@lru_cache(maxsize=256)
+def _package_name(folder: Path) -> str | None:
+    """The <name> of a folder's package.xml (None: no readable one)."""
+    try:
+        return (ET.parse(folder / "package.xml").getroot().findtext("name") or "").strip() or None
+    except (OSError, ET.ParseError):
+        return None
+
+
+_IGNORE_MARKERS = ("CATKIN_IGNORE", "COLCON_IGNORE", "AMENT_IGNORE")
+
+
+@lru_cache(maxsize=256)
+def _package_in(entry: Path, package: str) -> Path | None:
+    """Package `package` in a search folder: the folder itself, its sub-folder of that name, or any folder below
+    whose package.xml names it (crawled as rospack crawls ROS_PACKAGE_PATH: not into a package, a hidden folder or
+    one marked CATKIN_IGNORE / COLCON_IGNORE)."""
+    if entry.name == package or _package_name(entry) == package:
+        return entry
+    if (entry / package).is_dir():
+        return entry / package
+    seen = set()
+    for root, subdirs, files in os.walk(entry, followlinks=True):
+        real = os.path.realpath(root)
+        if real in seen:  # a link back up the tree
+            subdirs.clear()
+            continue
+        seen.add(real)
+        if "package.xml" in files:
+            if _package_name(Path(root)) == package:
+                return Path(root)
+            subdirs.clear()
+        elif any(m in files for m in _IGNORE_MARKERS):
+            subdirs.clear()
+        else:
+            subdirs[:] = sorted(d for d in subdirs if not d.startswith("."))
+    return None
+
+
+def find_package(package: str, urdf: Path, search: tuple[Path, ...] = ()) -> Path | None:
+    """The folder of ROS package `package` for a URDF that names it: the folder the URDF sits in (at any depth)
+    if it is named `package` or its package.xml says so; else the first of `search` (search_dirs) holding it;
+    else a folder `package` beside one the URDF sits in (where SAPIEN's own URDF loader looks, walking up from
+    the URDF: URDFs that load in SAPIEN as they are load here too). None: nowhere."""
+    above = [urdf.parent.resolve(), *urdf.parent.resolve().parents]
+    for folder in above:
+        if folder.name == package or _package_name(folder) == package:
+            return folder
+    for entry in search:
+        found = _package_in(entry, package)
+        if found is not None:
+            return found
+    return next((folder / package for folder in above if (folder / package).is_dir()), None)
+
+
+def resolve_urdf_file(name: str, urdf: Path, search: tuple[Path, ...] = ()) -> Path | None:
+    """Where a file a URDF names is: `package://<pkg>/<path>` in that package's folder (find_package),
+    `file://<path>` and absolute paths as they are, relative ones from the URDF's folder. A `.dae` with a `.glb` of
+    the same name beside it is the `.glb`. None: a package found nowhere."""
+    if name.startswith("package://"):
+        package, _, rest = name.removeprefix("package://").partition("/")
+        root = find_package(package, urdf, search)
+        if root is None:
+            return None
+        path = root / rest
+    else:
+        path = urdf.parent / name.removeprefix("file://")
+    if path.suffix == ".dae" and path.with_suffix(".glb").exists():
+        path = path.with_suffix(".glb")
+    return path
+
+
+def urdf_files(text: str, urdf: Path, search: tuple[Path, ...] = ()) -> list[UrdfFile]:
+    """Every file the URDF text (read from `urdf`) names, resolved; parsed as XML, so that a mesh inside a comment
+    (ManiSkill's Koch URDF keeps one whose file it does not ship) is not one."""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise UserError(f"robot URDF {urdf} is not valid XML: {exc}", "fix the file at that line") from None
+    return [UrdfFile(el.tag, el.get("filename"), urdf, resolve_urdf_file(el.get("filename"), urdf, search))
+            for el in root.iter() if el.get("filename")]
+
+
+def check_files(files, robot: str = "") -> None:
+    """Every file there, or one line naming the first that is not, its URDF and the fix: SAPIEN itself would end
+    in a C++ traceback ("cannot make canonical path") on a missing mesh, and would draw nothing for a missing
+    texture."""
+    who, where = (f"robot '{robot}': ", f"conf/robot/{robot}.yaml") if robot else ("", "the robot's file")
+    for f in files:
+        package = f.name.removeprefix("package://").partition("/")[0] if f.name.startswith("package://") else ""
+        if f.path is None:
+            raise UserError(f"{who}{f.tag} {f.name} of {f.urdf}: no package '{package}' above the URDF, in "
+                            "model.package_dirs or in ROS_PACKAGE_PATH",
+                            f"add the folder holding package '{package}' to model.package_dirs in {where} (or to "
+                            "ROS_PACKAGE_PATH)")
+        if not f.path.is_file():
+            elsewhere = f"; if package '{package}' is elsewhere, add its folder to model.package_dirs in {where}" \
+                if package else ""
+            raise UserError(f"{who}{f.tag} file {f.path} not found ({f.urdf} names it {f.name})",
+                            f"restore the file, or correct or remove that {f.tag} in the URDF{elsewhere}")
+
+
+def corrected_urdf_text(text: str, urdf: Path, search: tuple[Path, ...] = ()) -> str:
+    """The URDF text (read from `urdf`) with every file it names as an absolute path (resolve_urdf_file); a name
+    that resolves nowhere stays as it is (check_files reports it)."""
+    def fix(m: re.Match) -> str:
+        path = resolve_urdf_file(m.group(3), urdf, search)
+        return f"{m.group(1)}{m.group(2)}{path if path is not None else m.group(3)}{m.group(2)}"
+
+    return _FILENAME.sub(fix, text)
 
 
 def _subtree(root: ET.Element, first: str) -> tuple[list, list]:
@@ -254,14 +421,15 @@ def _fixed(name: str, parent: str, child: str, xyz: str, rpy: str) -> ET.Element
     return joint
 
 
-def grafted_urdf_text(base_urdf: Path, graft: dict[str, str]) -> str:
+def grafted_urdf_text(base_urdf: Path, graft: dict[str, str], search: tuple[Path, ...] = ()) -> str:
     """Another arm on the base URDF's body, with the base URDF's own hand on that arm's flange. graft keys:
     `arm` (a URDF), `arm_root` (its first link), `replace` (the base URDF's first arm link: that arm is removed),
     `mount` (the base link the new arm stands on) with `mount_xyz`/`mount_rpy`, `hand` (the base URDF's hand link,
-    kept with its fingers), `flange` (the new arm's last link) with `hand_xyz`/`hand_rpy`."""
-    base = ET.fromstring(corrected_urdf_text(base_urdf.read_text(), base_urdf.parent))
+    kept with its fingers), `flange` (the new arm's last link) with `hand_xyz`/`hand_rpy`. Each URDF's files are
+    resolved from its own folder (corrected_urdf_text)."""
+    base = ET.fromstring(corrected_urdf_text(base_urdf.read_text(), base_urdf, search))
     arm_path = source_urdf(graft["arm"])
-    arm = ET.fromstring(corrected_urdf_text(arm_path.read_text(), arm_path.parent))
+    arm = ET.fromstring(corrected_urdf_text(arm_path.read_text(), arm_path, search))
     names = {ln.get("name") for ln in base.findall("link")}
     for key, where, tree in (("replace", base_urdf, names), ("hand", base_urdf, names), ("mount", base_urdf, names),
                              ("arm_root", arm_path, {ln.get("name") for ln in arm.findall("link")}),
@@ -285,12 +453,30 @@ def grafted_urdf_text(base_urdf: Path, graft: dict[str, str]) -> str:
     return ET.tostring(base, encoding="unicode")
 
 
+def robot_urdf(ref: str, graft: tuple[tuple[str, str], ...] = (), package_dirs: tuple[str, ...] = (),
+               robot: str = "") -> Path:
+    """The URDF the simulator loads: corrected (and grafted) from the source files, in the cache. Every file the
+    source URDFs name is checked on each call (a stat each), not only when the text is first made: a mesh deleted
+    since is still one line naming it, not a traceback out of SAPIEN."""
+    search = search_dirs(tuple(package_dirs), robot)
+    stem, text, files = _robot_urdf_text(ref, tuple(graft), search)
+    check_files(files, robot)
+    return cached_text_file(stem, ".urdf", text)
+
+
 @lru_cache(maxsize=8)
-def robot_urdf(ref: str, graft: tuple[tuple[str, str], ...] = ()) -> Path:
-    """The URDF the simulator loads: corrected (and grafted) from the shipped files, in the cache."""
+def _robot_urdf_text(ref: str, graft: tuple[tuple[str, str], ...], search: tuple[Path, ...]):
+    """(file stem, corrected URDF text, the files its sources name) for robot_urdf."""
     src = source_urdf(ref)
-    text = grafted_urdf_text(src, dict(graft)) if graft else corrected_urdf_text(src.read_text(), src.parent)
-    return cached_text_file(src.stem, ".urdf", text)
+    text = src.read_text()
+    files = urdf_files(text, src, search)
+    if graft:
+        arm = source_urdf(dict(graft).get("arm", ""))
+        files += urdf_files(arm.read_text(), arm, search)
+        text = grafted_urdf_text(src, dict(graft), search)
+    else:
+        text = corrected_urdf_text(text, src, search)
+    return src.stem, text, tuple(files)
 
 
 def collision_drawn_text(text: str) -> str:

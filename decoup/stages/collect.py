@@ -160,9 +160,9 @@ def run(cfg) -> int:
     check(cfg)
     console = Console(stderr=True)
     store = ArtifactStore(config.outputs_dir(cfg))
-    if finished(store, KIND, cfg, console.print, _parents(cfg, store)):
-        return 0
     work = store.root / "collect" / ".work" / run_key(cfg)
+    if finished(store, KIND, cfg, console.print, _parents(cfg, store), work):
+        return 0
     with claim(work, "collect"):
         return _collect(cfg, store, work, console)
 

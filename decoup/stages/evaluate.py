@@ -58,6 +58,8 @@ def aggregate(episodes: list[dict], seeds: list[int]) -> dict:
                mean_return=float(np.mean([e["ret"] for e in episodes])))
     if "grasped" in episodes[0]:  # results written before the tally had it lack it
         out["grasp_rate"] = float(np.mean([e["grasped"] for e in episodes]))
+    if "hooked" in episodes[0]:  # opened mostly with the fingers outside the grasp box (decoup/sim/episode.py)
+        out["hook_rate"] = float(np.mean([e["hooked"] for e in episodes]))
     numeric = [k for k, v in episodes[0].items() if isinstance(v, float) and k not in ("ret", "wall_s", "opening")]
     for k in numeric:
         vals = [e[k] for e in episodes if np.isfinite(e[k])]
@@ -95,6 +97,17 @@ def _load_policy(cfg, store):
 def variant_name(cfg, policy_agent: str, il_algo: str | None = None) -> str:
     acting = variants.IL if il_algo else variants.SAC_ROBOT if policy_agent != FLOATING else variants.SKILL
     return variants.identify(cfg.eval.agent, cfg.eval.state, acting, il_algo or "").name
+
+
+STEP_BYTES = 128  # a robot episode's trace per step: joint velocities and the hand's position, compressed
+RECORDED_STEP_BYTES = 40_000  # a recorded step: its MCAP frame (a 1,200-point cloud) and its rerun entries
+
+
+def disk_needed(cfg) -> int:
+    """Every episode at its longest: its row and trace, the recorded ones' frames, and the tables and plots."""
+    episodes, steps = len(cfg.eval.seeds) * cfg.eval.episodes, cfg.sim.max_episode_steps
+    return 200_000 + episodes * (steps * STEP_BYTES + 512) + min(cfg.eval.record, episodes) * steps * \
+        RECORDED_STEP_BYTES
 
 
 def _upstream(cfg) -> dict[str, str]:
@@ -320,7 +333,8 @@ def _print(variant, cfg, s, path) -> None:
     cols = [("success", f"{s['success_rate']:.3f}" + (f" ± {s['success_ci95']:.3f}" if np.isfinite(s['success_ci95'])
                                                       else "")),
             ("length", f"{s['mean_length']:.1f}")]
-    for key, name, fmt in (("grasp_rate", "grasped", "{:.2f}"), ("reach_cm", "reach (cm)", "{:.1f}"),
+    for key, name, fmt in (("grasp_rate", "grasped", "{:.2f}"), ("hook_rate", "hooked", "{:.2f}"),
+                           ("reach_cm", "reach (cm)", "{:.1f}"),
                            ("ee_pos_err_cm", "EE err (cm)", "{:.2f}"), ("ee_rot_err_deg", "EE err (deg)", "{:.2f}"),
                            ("max_qdot", "max |q̇| arm", "{:.2f}"), ("share_at_vel_limit", "at limit", "{:.3f}"),
                            ("base_motion_share", "base share", "{:.2f}"), ("qp_solve_ms_p99", "QP p99 (ms)", "{:.2f}"),

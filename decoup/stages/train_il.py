@@ -271,8 +271,9 @@ def run(cfg) -> int:
     console = Console(stderr=True)
     torch.manual_seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
-    if finished(store, il_policy.KIND, cfg, console.print,
-                {DATASET: store.resolve(DATASET, cfg.il.dataset, verify=False).id}):
+    dataset_id = store.resolve(DATASET, cfg.il.dataset, verify=False).id
+    if finished(store, il_policy.KIND, cfg, console.print, {DATASET: dataset_id},
+                work_dir(cfg, dataset_id) / "checkpoints"):
         return 0
     cost = Cost()
     with cost.phase("load", unit="frames") as phase:

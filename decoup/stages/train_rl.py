@@ -317,9 +317,9 @@ def run(cfg) -> int:
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
     store = ArtifactStore(config.outputs_dir(cfg))
-    if finished(store, KIND, cfg, console.print):
-        return 0
     work = work_dir(cfg)
+    if finished(store, KIND, cfg, console.print, work=work / "checkpoints"):
+        return 0
     with claim(work, "train-rl"):
         return _train(cfg, store, work, console)
 
