@@ -298,7 +298,9 @@ class ILConfig:
     tau: float = 0.005  # bcq: polyak rate of the target networks
     phi: float = 0.05  # bcq: the perturbation network's largest change to a generated action
     lmbda: float = 0.75  # bcq: weight of min over max of the twin target Qs
-    samples: int = 10  # bcq: actions drawn from the VAE per state (targets and acting)
+    samples: int = 10  # bcq: actions drawn from the VAE per next state for the critic's target
+    act_samples: int = 100  # bcq: actions drawn per state when acting (the original's 100)
+    reward_shift: float = -1.0  # bcq: added to every reward, as rl.reward_shift for SAC (finishing must pay)
     checkpoint_every: int = 500
 
 
@@ -475,7 +477,8 @@ RANGES = {
     "vision.train_points": NONNEG, "vision.handle_points": NONNEG,
     "il.steps": COUNT, "il.batch_size": Range(2), "il.lr": POSITIVE, "il.hidden": WIDTHS, "il.width": WIDTHS,
     "il.feature_dim": COUNT, "il.points": NONNEG, "il.gamma": FRACTION, "il.tau": Range(0, 1, lo_open=True),
-    "il.phi": NONNEG, "il.lmbda": Range(0, 1), "il.samples": COUNT, "il.checkpoint_every": COUNT,
+    "il.phi": NONNEG, "il.lmbda": Range(0, 1), "il.samples": COUNT, "il.act_samples": COUNT,
+    "il.reward_shift": ANY, "il.checkpoint_every": COUNT,
     "pipeline.trainings": SEEDS, "pipeline.il_trainings": SEEDS,
     "pipeline.heldout_episodes": Range(0, seeds.EPISODES_PER_SEED),
     "pipeline.workers": NONNEG, "pipeline.slurm.time": COUNT,

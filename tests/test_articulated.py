@@ -21,8 +21,8 @@ SCALE = 2.0
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    return tmp_path / "cache" / "decoup" / "mjcf"
+    monkeypatch.setenv("DECOUP_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache" / "mjcf"
 
 
 @pytest.fixture

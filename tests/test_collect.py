@@ -11,8 +11,6 @@ from decoup.stages.collect import STATE_FIELDS, ShardMaker, run_key, shard_plan
 from decoup.viz.mcap_io import read_frames, shard_metadata
 from tests.conftest import assert_user_error, run_cli, run_main
 
-pytestmark = pytest.mark.sim
-
 
 def _episodes_in(art):
     eps = []
@@ -21,6 +19,7 @@ def _episodes_in(art):
     return eps
 
 
+@pytest.mark.sim
 def test_smoke_collect_writes_mcap_that_reads_back(tmp_path):
     from mcap.reader import make_reader
 
@@ -50,6 +49,7 @@ def test_smoke_collect_writes_mcap_that_reads_back(tmp_path):
     assert art.manifest["state_layout"] == "decoup-state-v1"
 
 
+@pytest.mark.sim
 def test_resume_keeps_complete_shards_and_redoes_the_partial_one(tmp_path):
     args = ["preset=smoke", f"outputs_dir={tmp_path}"]
     cfg = config.load(args)
@@ -73,6 +73,7 @@ def test_resume_keeps_complete_shards_and_redoes_the_partial_one(tmp_path):
     assert not list(art.path.glob("*.tmp"))
 
 
+@pytest.mark.sim
 def test_a_bit_flipped_finished_shard_is_refused_by_readers_and_collected_again_on_resume(tmp_path):
     """A finished shard whose bytes changed after it was renamed into place (its sha256 is recorded beside it):
     the readers and `decoup view` refuse it with one line, resume collects it again, and the dataset published is
@@ -108,6 +109,7 @@ def test_a_bit_flipped_finished_shard_is_refused_by_readers_and_collected_again_
     assert len(ArtifactStore(tmp_path).list("dataset")) == 1
 
 
+@pytest.mark.sim
 def test_a_publish_that_fails_at_any_write_keeps_every_shard_for_resume(tmp_path, monkeypatch):
     """Disk full at each write of the publish (the shards into the artifact, info.json, the manifest): the command
     ends with one line, no artifact appears, and the same command with resume=true publishes the shards intact."""

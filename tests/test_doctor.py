@@ -1,6 +1,10 @@
 """`decoup doctor` on this machine: every check passes, the Vulkan device is named."""
 
+import pytest
+
 from tests.conftest import run_cli
+
+pytestmark = pytest.mark.sim  # both start SAPIEN (the check renders a picture)
 
 
 def test_doctor_passes_here():

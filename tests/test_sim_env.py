@@ -11,8 +11,6 @@ from decoup.sim import robots
 from decoup.sim.env import make_env
 from decoup.sim.state import LAYOUT, ROBOT_LAYOUT
 
-pytestmark = pytest.mark.sim
-
 
 @pytest.fixture(scope="module")
 def cfg():
@@ -45,17 +43,20 @@ def _run_random(env, layout, steps=200):
     return t + 1, trunc
 
 
+@pytest.mark.sim
 def test_floating_gripper_steps_200_and_truncates(gripper_env):
     n, trunc = _run_random(gripper_env, LAYOUT)
     assert n == 200 and bool(trunc[0])
 
 
+@pytest.mark.sim
 def test_mobile_panda_steps_200_and_truncates(robot_env):
     assert robot_env.action_space.shape == (13,)
     n, trunc = _run_random(robot_env, ROBOT_LAYOUT)
     assert n == 200 and bool(trunc[0])
 
 
+@pytest.mark.sim
 def test_state_layout_slices_match_the_simulator(gripper_env):
     env = gripper_env
     obs, _ = env.reset(seed=3)
@@ -82,6 +83,7 @@ def test_state_layout_slices_match_the_simulator(gripper_env):
     assert LAYOUT.dim == 61 and LAYOUT.object_dim == 37
 
 
+@pytest.mark.sim
 def test_seeded_resets_repeat(gripper_env):
     a, _ = gripper_env.reset(seed=11)
     b, _ = gripper_env.reset(seed=12)
@@ -89,6 +91,7 @@ def test_seeded_resets_repeat(gripper_env):
     assert torch.equal(a, c) and not torch.equal(a, b)
 
 
+@pytest.mark.sim
 def test_oracle_reward_rises_stage_by_stage(cfg):
     from decoup.rollout import Rollout
     from decoup.sim import catalog
@@ -105,6 +108,7 @@ def test_oracle_reward_rises_stage_by_stage(cfg):
     assert stage_rewards_rise(res)
 
 
+@pytest.mark.sim
 def test_qpos_for_pose_round_trip(gripper_env):
     u = gripper_env.unwrapped
     gripper_env.reset(seed=0)
@@ -119,6 +123,7 @@ def test_qpos_for_pose_round_trip(gripper_env):
     assert torch.allclose(p, target_p, atol=1e-4) and torch.allclose(R_now, target_R, atol=1e-4)
 
 
+@pytest.mark.sim
 def test_commanded_pose_is_where_a_step_takes_the_hand_in_free_space(gripper_env):
     u = gripper_env.unwrapped
     gripper_env.reset(seed=0)  # the hand starts a metre from the cabinet: nothing in reach
@@ -147,6 +152,7 @@ def test_twist_to_joint_velocity_matches_finite_differences():
     assert np.allclose(R0 @ qd[0, :3].numpy(), v[0].numpy(), atol=1e-6)
 
 
+@pytest.mark.sim
 def test_robot_rest_hand_matches_the_floating_gripper_start(robot_env):
     u = robot_env.unwrapped
     robot_env.reset(seed=4)
@@ -171,6 +177,7 @@ def test_corrected_urdf_references_only_shipped_meshes():
     assert ".dae" in robots.source_urdf(model.urdf).read_text()  # the reason the correction exists
 
 
+@pytest.mark.sim
 def test_stretched_cabinets_are_drawn_per_episode_and_off_by_default(gripper_env):
     from decoup.sim import catalog
 

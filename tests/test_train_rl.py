@@ -18,8 +18,6 @@ from decoup.sim.state import LAYOUT
 from decoup.stages.train_rl import checkpoint_dir, updates_due
 from tests.conftest import REPO, assert_user_error, run_cli, run_main
 
-pytestmark = pytest.mark.sim
-
 
 def _train(outputs, *extra, timeout=600):
     return run_cli("train-rl", "preset=smoke", f"outputs_dir={outputs}", *extra, timeout=timeout)
@@ -31,6 +29,7 @@ def _virtual_joint_drive(env) -> tuple[float, float]:
     return float(joint.damping[0]), float(joint.force_limit[0])
 
 
+@pytest.mark.sim
 def test_smoke_trains_and_writes_a_loadable_policy_whose_worlds_keep_its_drive(tmp_path):
     proc = _train(tmp_path, "rl.floating_drive=[3000,500]")
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -70,6 +69,7 @@ def test_smoke_trains_and_writes_a_loadable_policy_whose_worlds_keep_its_drive(t
             ev.close()
 
 
+@pytest.mark.sim
 def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):
     # With one oracle demonstration: its buffer is checkpointed too, and its steps earn no updates.
     args = ["preset=smoke", f"outputs_dir={tmp_path}", "rl.total_steps=600", "rl.checkpoint_every=100",
@@ -113,6 +113,7 @@ def test_killed_run_resumes_with_no_lost_or_repeated_updates(tmp_path):
     assert steps == sorted(set(steps))
 
 
+@pytest.mark.sim
 def test_seeded_runs_repeat(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for out in (a, b):
@@ -140,6 +141,7 @@ def test_bad_options_fail_with_one_line(tmp_path, args, needle):
     assert_user_error(run_main("train-rl", "preset=smoke", f"outputs_dir={tmp_path}", *args), needle)
 
 
+@pytest.mark.sim
 def test_sac_robot_baseline_trains_and_is_evaluated_directly(tmp_path):
     # With one demonstration, which the robot performs through the QP (the floating gripper's runs get theirs too).
     proc = _train(tmp_path, "--agent", "mobile_panda", "rl.workers=1", "rl.demo_episodes=1", "rl.eval_every=1000")
@@ -161,6 +163,7 @@ def test_sac_robot_baseline_trains_and_is_evaluated_directly(tmp_path):
     assert_user_error(run_cli("eval", "preset=smoke", "--agent", "ee", f"outputs_dir={tmp_path}"), "--agent robot")
 
 
+@pytest.mark.sim
 def test_handle_noise_moves_only_the_observed_handle_and_holds_its_offset_for_the_episode():
     from tensordict import TensorDict
 
@@ -193,6 +196,7 @@ def test_handle_noise_moves_only_the_observed_handle_and_holds_its_offset_for_th
     clean.close()
 
 
+@pytest.mark.sim
 def test_execution_noise_moves_the_hand_off_its_command_and_leaves_the_fingers_and_the_recorded_action():
     from tensordict import TensorDict
 
@@ -219,6 +223,7 @@ def test_execution_noise_moves_the_hand_off_its_command_and_leaves_the_fingers_a
         clean.close()
 
 
+@pytest.mark.sim
 def test_robot_demonstrations_are_the_robots_own_transitions_as_its_env_replays_them():
     """SAC-robot's demonstrations: the oracle through the QP succeeds, and replaying the recorded 13-D actions
     open-loop in a fresh robot env reproduces the recorded observations and rewards."""

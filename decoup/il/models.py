@@ -109,6 +109,9 @@ class BCPolicy(nn.Module):
     def forward(self, pts: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.head(self.encoder(pts, feat)))
 
+    def encoders(self) -> list[Encoder]:
+        return [self.encoder]
+
     def optimizers(self, lr: float) -> dict[str, torch.optim.Optimizer]:
         return dict(policy=torch.optim.Adam(self.parameters(), lr=lr))
 

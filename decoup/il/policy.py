@@ -15,9 +15,11 @@ from decoup.vision.estimator import cloud_tensor
 from decoup.vision.pointnet import strided
 
 KIND = IL_POLICY
-SCHEMA_VERSION = 2  # 2: egocentric, anchored observations and base-frame base actions (decoup/il/models.py)
+# 2: egocentric, anchored observations and base-frame base actions (decoup/il/models.py); 3: BCQ's two encoders and
+# shifted reward (decoup/il/bcq.py)
+SCHEMA_VERSION = 3
 FILE = "il_policy.pt"
-BCQ_KEYS = ("gamma", "tau", "phi", "lmbda", "samples")
+BCQ_KEYS = ("gamma", "tau", "phi", "lmbda", "samples", "act_samples", "reward_shift")
 
 
 def spec(il_cfg) -> dict:

@@ -2,7 +2,7 @@
 cabinets through `decoup/sim/libero.py`).
 
 A file is converted once into a cache keyed by its content, the size and modification time of the files it names,
-the scale and this module's version (`$XDG_CACHE_HOME/decoup/mjcf/<key>/`, written whole then renamed into place),
+the scale and this module's version (`decoup.cache.root()/mjcf/<key>/`, written whole then renamed into place),
 into an MJCF that ManiSkill's loader reads the way MuJoCo would have, and that the task reads the way it reads a
 procedural cabinet:
 
@@ -685,7 +685,9 @@ def convert(src: Path, scale: float, out_dir: Path, cid: str, family: str) -> Ar
 
 # ---- the cache ------------------------------------------------------------------------------------------------
 def cache_root() -> Path:
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "decoup" / "mjcf"
+    from decoup import cache
+
+    return cache.root() / "mjcf"
 
 
 def _key(src: Path, scale: float) -> str:

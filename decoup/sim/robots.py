@@ -216,7 +216,9 @@ def model_of(cfg) -> RobotModel:
 
 # ---- URDF files -----------------------------------------------------------------------------------------------
 def cache_dir() -> Path:
-    root = Path(os.environ.get("DECOUP_CACHE", Path.home() / ".cache" / "decoup"))
+    from decoup import cache
+
+    root = cache.root() / "robots"
     root.mkdir(parents=True, exist_ok=True)
     return root
 

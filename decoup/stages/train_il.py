@@ -129,9 +129,9 @@ class Trainer:
         self.device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if cfg.device == "auto"
                                    else cfg.device)
         self.model = il_policy.build(il_policy.spec(cfg.il)).to(self.device)
-        enc = self.model.encoder
-        enc.mean.copy_(data["feat"].mean(0))
-        enc.std.copy_(data["feat"].std(0).nan_to_num(1.0).clamp(min=1e-3))
+        for enc in self.model.encoders():
+            enc.mean.copy_(data["feat"].mean(0))
+            enc.std.copy_(data["feat"].std(0).nan_to_num(1.0).clamp(min=1e-3))
         self.optims = self.model.optimizers(cfg.il.lr)
         self.ckpt = Checkpointer(work / "checkpoints")
         # BCQ learns from transitions: frames whose successor is known (or that end the episode by success).
