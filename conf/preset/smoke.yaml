@@ -39,6 +39,7 @@ il:
   width: [16, 32]
   feature_dim: 16
   samples: 2
+  act_samples: 4
   checkpoint_every: 3
 pipeline:
   heldout_episodes: 1
