@@ -54,11 +54,11 @@ def leaves(node: dict, prefix: str = "") -> dict:
 
 def training_off(cfg: dict, default: dict, sections) -> tuple[tuple[str, object], ...]:
     """The keys of a training configuration's `sections` whose value differs from the recipe's `default`, less the
-    neutral ones; a key the artifact predates takes the default's value."""
+    neutral ones; a key the artifact predates takes its PREDATES value, else the default's."""
     want = leaves({s: default[s] for s in sections if s in default})
     got = leaves({s: cfg[s] for s in sections if s in cfg})
     return tuple((f"skill {k}", frozen(v)) for k, d in want.items()
-                 if (v := got.get(k, d)) != d and not training_neutral(k))
+                 if (v := got.get(k, PREDATES.get(k, d))) != d and not training_neutral(k))
 
 
 def training_neutral(key: str) -> bool:
@@ -157,9 +157,11 @@ def cabinet_set(cfg: dict) -> str:
     return c.get("catalog", "default") if source == "procedural" else source
 
 
-# What a setting was in results made before its key existed (their configurations lack it): the robot was drawn with
-# its meshes, and the look-ahead ran every step.
-PREDATES = {"robot.camera.draw_robot": "visual", "controller.lookahead_every": 1}
+# What a setting was in artifacts made before its key existed (their configurations lack it): the robot was drawn
+# with its meshes, the look-ahead ran every step, BCQ learnt from the unshifted reward and acted on the best of its
+# 10 target samples. A key missing from this table took its default's value before it existed.
+PREDATES = {"robot.camera.draw_robot": "visual", "controller.lookahead_every": 1, "il.reward_shift": 0.0,
+            "il.act_samples": 10}
 
 
 def settings_off(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
@@ -179,7 +181,8 @@ def settings_off(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:
         if variant not in variants or value == want:
             continue
         # A section (robot.model) counts by its keys; values are part of a group key: hashable.
-        pairs = [(f"{key}.{k}", lookup(value, k)) for k in {**leaves(want), **leaves(value)}] \
+        pairs = [(f"{key}.{k}", lookup(value, k, PREDATES.get(f"{key}.{k}", lookup(want, k))))
+                 for k in {**leaves(want), **leaves(value)}] \
             if isinstance(want, dict) else [(key, value)]
         out += [(k, frozen(v)) for k, v in pairs if v != lookup(default, k)]
     return tuple(out)

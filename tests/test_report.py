@@ -450,6 +450,15 @@ def test_a_result_older_than_a_key_keeps_the_value_it_ran_with():
     del cfg["robot"]["camera"]["draw_robot"], cfg["controller"]["lookahead_every"]
     assert ("robot.camera.draw_robot", "visual") in cells.settings_off(cfg, "robot-v")
     assert ("controller.lookahead_every", 1) in cells.settings_off(cfg, "robot-s")  # the default is another
+    # a robot-file key added since is its default in the older result, not a setting of its own
+    del cfg["robot"]["model"]["package_dirs"]
+    assert not [k for k, _ in cells.settings_off(cfg, "robot-s") if k.startswith("robot.model")]
+    # BCQ trained before its reward shift was a key learnt from the unshifted reward
+    il_cfg = json.loads(json.dumps(config.to_dict(config.load(["il.algo=bcq"]))))
+    default = json.loads(json.dumps(config.to_dict(config.load(["il.algo=bcq"]))))
+    del il_cfg["il"]["reward_shift"], il_cfg["il"]["act_samples"]
+    off = dict(cells.training_off(il_cfg, default, ("il",)))
+    assert off["skill il.reward_shift"] == 0.0 and off["skill il.act_samples"] == 10
 
 
 def test_settings_the_report_is_given_are_its_recipe(tmp_path):
