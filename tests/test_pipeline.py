@@ -67,13 +67,14 @@ def test_pipeline_resumes_after_a_kill_and_skips_what_is_up_to_date(tmp_path):
 
 
 def test_two_steps_at_once_give_the_results_of_one_at_a_time(tmp_path):
-    """Worker processes (two slots: train-rl beside collect, evaluations side by side) and this process (one slot)
-    train the same skill and vision ensembles and evaluate the same episodes."""
+    """Worker processes (two slots: train-rl beside collect, evaluations side by side, one of two processes where a
+    slot is taken) and this process (one slot) train the same skill and vision ensembles and evaluate the same
+    episodes."""
     episodes = {}
     for workers in (1, 2):
         out = tmp_path / str(workers)
         proc = run_cli(*ARGS, "pipeline.columns=[test]", "pipeline.report=false", f"pipeline.workers={workers}",
-                       f"outputs_dir={out}")
+                       "eval.workers=2", f"outputs_dir={out}")
         assert proc.returncode == 0, proc.stderr[-3000:]
         assert ("output: " in proc.stderr) == (workers > 1)  # worker processes write logs
         episodes[workers] = _episodes(ArtifactStore(out))

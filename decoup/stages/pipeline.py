@@ -15,7 +15,8 @@ evaluation settings, redoes only what changed. Interrupted training and collecti
 checkpoints and complete shards (the steps run with resume=true).
 
 Steps whose inputs are ready run side by side on `pipeline.workers` slots, a step taking as many as it runs
-processes (eval.workers, collect.workers), each in a process of its own with its output in
+processes (eval.workers, collect.workers), or the slots left free beside a running step (its episodes are seeded,
+so the process count changes nothing in them), each in a process of its own with its output in
 <outputs_dir>/pipeline/logs/; with one slot they run in this process. `pipeline.launcher=slurm` submits each step
 as a SLURM job instead (submitit), the same command line a local worker runs.
 """
@@ -63,6 +64,7 @@ class Step:
     cell: dict | None = None  # an evaluation: the cell it fills (variant, column, training, robot, grid point)
     artifact: str | None = None  # once done
     state: str = "waiting"  # waiting | done | planned (a dry run) | running | failed
+    width: int = 0  # the processes it was started with, where fewer slots were free than it asks for (0: as asked)
 
     @property
     def needs(self) -> list[Step]:
@@ -75,9 +77,16 @@ class Step:
     def parents(self) -> dict:
         return {k: v.artifact for k, v in self.overrides.items() if isinstance(v, Step)}
 
+    @property
+    def workers_key(self) -> str | None:
+        """The key of its process count, for the stages that run several (their results do not depend on it)."""
+        return {"evaluate": "eval.workers", "collect": "collect.workers"}.get(self.module)
+
     def slots(self, cfg) -> int:
         """The processes it runs: what it takes of pipeline.workers."""
-        key = {"evaluate": "eval.workers", "collect": "collect.workers"}.get(self.module)
+        if self.width:
+            return self.width
+        key = self.workers_key
         return int(self.overrides.get(key, OmegaConf.select(cfg, key))) if key else 1
 
 
@@ -302,7 +311,8 @@ class Pipeline:
         return art_id
 
     def job(self, step: Step) -> dict:
-        cfg = derive(self.cfg, step.resolved() | {"resume": True})
+        width = {step.workers_key: step.width} if step.width else {}
+        cfg = derive(self.cfg, step.resolved() | {"resume": True} | width)
         return dict(name=step.name, module=step.module, kind=step.kind, entry=str(self.entry(step)),
                     parents=step.parents(), config=config.to_dict(cfg))
 
@@ -326,7 +336,11 @@ class Pipeline:
                         self.ran.append(step.name)
                         after = f" (after {', '.join(waits)})" if waits else ""
                         self.say(f"{step.name}: to run{after}")
-                    elif not failed and (not running or self.busy(running) + step.slots(self.cfg) <= self.slots):
+                    elif not failed and (not running or self.busy(running) < self.slots):
+                        if running and step.workers_key:  # a core left idle would wait for a long step to end
+                            step.width = min(step.slots(self.cfg), self.slots - self.busy(running))
+                        elif running and self.busy(running) + step.slots(self.cfg) > self.slots:
+                            continue
                         started = time.time()
                         running[step] = (self.start(step), started)
                         step.state = "running"
@@ -348,6 +362,10 @@ class Pipeline:
                          f"{len(cells)}, {len(left)} steps to go{self.eta(left)}")
         finally:
             self.stop(running)
+        stuck = [s for s in steps if s.state == "waiting"]
+        if stuck and not failed:  # never a silent exit 0 with cells unfilled
+            raise UserError(f"pipeline: {len(stuck)} steps never started ({stuck[0].name} first)",
+                            "run the same command again; if they stay, report it with the command")
         if failed:
             step, log = failed[0]
             raise UserError(f"pipeline step '{step.name}' failed{f' (and {len(failed) - 1} more)' * (len(failed) > 1)}"
