@@ -161,7 +161,7 @@ def cabinet_set(cfg: dict) -> str:
 # with its meshes, the look-ahead ran every step, BCQ learnt from the unshifted reward and acted on the best of its
 # 10 target samples. A key missing from this table took its default's value before it existed.
 PREDATES = {"robot.camera.draw_robot": "visual", "controller.lookahead_every": 1, "il.reward_shift": 0.0,
-            "il.act_samples": 10}
+            "il.act_samples": 10, "il.encoder": "pointnet"}
 
 
 def settings_off(cfg: dict, variant: str) -> tuple[tuple[str, object], ...]:

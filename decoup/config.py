@@ -293,6 +293,8 @@ class ILConfig:
     hidden: list[int] = field(default_factory=lambda: [256, 256])  # MLP heads (policy, VAE, perturbation, Q)
     width: list[int] = field(default_factory=lambda: [64, 128, 256])  # PointNet per-point layers
     feature_dim: int = 128  # point-cloud feature size
+    encoder: str = option("pointnet", "pointnet (PointNet + MLP) | pointnet_transformer (the paper's baselines': a "
+                                      "token per part of the cloud, two Transformer layers)")
     points: int = 600  # of the 1200-point cloud: a random subset per training sample, every k-th point when acting
     gamma: float = 0.97  # bcq: discount
     tau: float = 0.005  # bcq: polyak rate of the target networks
@@ -401,6 +403,7 @@ CHOICES = {
     "controller.kind": ("qp", "qp_uniform", "ik"),
     "controller.track": ("commanded", "reached"),
     "il.algo": ("bc", "bcq"),
+    "il.encoder": ("pointnet", "pointnet_transformer"),
 }
 @dataclass(frozen=True)
 class Range:

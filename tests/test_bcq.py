@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from decoup.il.bcq import BCQ
-from decoup.il.models import ACT_DIM, FEATURE_DIM, BCPolicy
+from decoup.il.models import ACT_DIM, FEATURE_DIM, BCPolicy, Encoder
 
 N, POINTS, GOOD = 256, 16, 0.6
 
@@ -51,10 +51,11 @@ def _small(**kw):
     return dict(width=[16], feature_dim=8, hidden=[64, 64]) | kw
 
 
-def test_bcq_picks_the_action_that_finishes_where_bc_averages(data):
-    bcq = BCQ(**_small(), tau=0.05)
+@pytest.mark.parametrize("encoder", ["pointnet", "pointnet_transformer"])
+def test_bcq_picks_the_action_that_finishes_where_bc_averages(data, encoder):
+    bcq = BCQ(**_small(), tau=0.05, encoder=encoder)
     _train(bcq, data)
-    bc = BCPolicy(**_small())
+    bc = BCPolicy(**_small(), encoder=encoder)
     _train(bc, data, steps=300)
     assert _direction(bcq, data) > 0.7
     assert abs(_direction(bc, data)) < 0.3
@@ -64,3 +65,23 @@ def test_without_the_reward_shift_bcq_prefers_never_to_finish(data):
     unshifted = BCQ(**_small(), tau=0.05, reward_shift=0.0)
     _train(unshifted, data)
     assert _direction(unshifted, data) < -0.5
+
+
+def test_the_papers_encoder_sees_the_cloud_as_a_set_of_parts():
+    # a token per part of the cloud (handle, drawer, robot, the rest): the order of the points changes nothing, and
+    # a part with no point seen is left out rather than read as a feature
+    torch.manual_seed(0)
+    enc = Encoder(width=[16, 32], feature_dim=8, kind="pointnet_transformer").eval()
+    pts = torch.rand(3, 40, 9)
+    pts[..., 6:] = 0
+    pts[:, :10, 6] = 1  # handle
+    pts[:, 10:30, 7] = 1  # drawer
+    pts[0, 30:, 8] = 1  # the first cloud has robot points; the others have "rest" points instead
+    feat = torch.randn(3, FEATURE_DIM)
+    with torch.no_grad():
+        out = enc(pts, feat)
+        shuffled = enc(pts[:, torch.randperm(40)], feat)
+        without_rest = enc(pts[1:, :30], feat[1:])
+    assert out.shape == (3, enc.dim) and torch.isfinite(out).all()
+    torch.testing.assert_close(out, shuffled)
+    assert not torch.allclose(out[1:], without_rest)  # the rest's points count where they are seen

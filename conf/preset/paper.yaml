@@ -30,6 +30,7 @@ vision:
   members: 5
   epochs: 100
 il:
+  encoder: pointnet_transformer   # the paper's baselines: PointNet + Transformer
   steps: 50000
   batch_size: 128
   checkpoint_every: 5000

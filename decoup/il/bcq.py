@@ -36,10 +36,10 @@ from decoup.il.models import ACT_DIM, Encoder, mlp
 class BCQ(nn.Module):
     def __init__(self, width: list[int], feature_dim: int, hidden: list[int], gamma: float = 0.97,
                  tau: float = 0.005, phi: float = 0.05, lmbda: float = 0.75, samples: int = 10,
-                 act_samples: int = 100, reward_shift: float = -1.0):
+                 act_samples: int = 100, reward_shift: float = -1.0, encoder: str = "pointnet"):
         super().__init__()
-        self.encoder = Encoder(width, feature_dim)  # the critic's (and the perturbation network's, detached)
-        self.vae_encoder = Encoder(width, feature_dim)
+        self.encoder = Encoder(width, feature_dim, encoder)  # the critic's (and the perturbation network's, detached)
+        self.vae_encoder = Encoder(width, feature_dim, encoder)
         f, a, self.latent = self.encoder.dim, ACT_DIM, 2 * ACT_DIM
         self.vae_enc = mlp(f + a, hidden, 2 * self.latent)
         self.vae_dec = mlp(f + self.latent, hidden, a)

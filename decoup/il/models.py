@@ -24,7 +24,7 @@ import torch
 from torch import nn
 
 from decoup.sim.state import ROBOT_LAYOUT
-from decoup.vision.pointnet import PointNet, centered
+from decoup.vision.pointnet import DRAWER, HANDLE, ROBOT, PointNet, centered
 
 OBSERVATION = "egocentric-anchored-v1"  # recorded in il-policy artifacts: what the networks' inputs mean
 ACT_DIM = 13
@@ -85,25 +85,55 @@ def mlp(d_in: int, hidden: list[int], d_out: int) -> nn.Sequential:
 
 
 class Encoder(nn.Module):
-    """PointNet features of the anchored cloud beside the normalized features: [b, feature_dim + FEATURE_DIM]."""
+    """PointNet features of the anchored cloud beside the normalized features: [b, feature_dim + FEATURE_DIM].
 
-    def __init__(self, width: list[int], feature_dim: int):
+    `pointnet_transformer` is the paper's baselines' encoder (ManiSkill-Learn's PointNet + Transformer): one token
+    per part of the cloud (the handle's points, the drawer's, the robot's, the rest), each the max over its points of
+    one shared per-point PointNet, and a token of the normalized features; two Transformer layers attend over the
+    tokens (a part with no point seen is left out), and their max is the cloud's feature."""
+
+    PARTS = 4
+
+    def __init__(self, width: list[int], feature_dim: int, kind: str = "pointnet", heads: int = 4, layers: int = 2):
+        """kind: il.encoder."""
         super().__init__()
+        self.kind = kind
         self.pointnet = PointNet(feature_dim, tuple(width), head=())
         self.register_buffer("mean", torch.zeros(FEATURE_DIM))
         self.register_buffer("std", torch.ones(FEATURE_DIM))
         self.dim = feature_dim + FEATURE_DIM
+        if kind == "pointnet_transformer":
+            self.feature_token = nn.Linear(FEATURE_DIM, feature_dim)
+            self.part_embedding = nn.Parameter(torch.zeros(self.PARTS + 1, feature_dim))
+            layer = nn.TransformerEncoderLayer(feature_dim, heads, 2 * feature_dim, dropout=0.0, batch_first=True)
+            self.transformer = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
 
     def forward(self, pts: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:
-        return torch.cat([torch.relu(self.pointnet(pts)), (feat - self.mean) / self.std], -1)
+        feat = (feat - self.mean) / self.std
+        if self.kind == "pointnet":
+            return torch.cat([torch.relu(self.pointnet(pts)), feat], -1)
+        return torch.cat([self._attended(pts, feat), feat], -1)
+
+    def _attended(self, pts: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:
+        handle, drawer, robot = (pts[..., c] > 0.5 for c in (HANDLE, DRAWER, ROBOT))
+        drawer = drawer & ~handle
+        parts = torch.stack([handle, drawer, robot, ~(handle | drawer | robot)], 1)  # [b, parts, n]
+        per_point = self.pointnet.per_point(pts)  # [b, n, d]
+        pooled = per_point[:, None].masked_fill(~parts[..., None], float("-inf")).max(dim=2).values
+        seen = parts.any(-1)  # [b, parts]
+        tokens = self.pointnet.head(torch.where(seen[..., None], pooled, torch.zeros_like(pooled)))
+        tokens = torch.cat([tokens, self.feature_token(feat)[:, None]], 1) + self.part_embedding
+        left_out = torch.cat([~seen, torch.zeros_like(seen[:, :1])], 1)
+        out = self.transformer(tokens, src_key_padding_mask=left_out)
+        return out.masked_fill(left_out[..., None], float("-inf")).max(dim=1).values
 
 
 class BCPolicy(nn.Module):
     """Behaviour cloning: encoder, MLP, tanh; trained by MSE to the demonstrated normalized action."""
 
-    def __init__(self, width: list[int], feature_dim: int, hidden: list[int]):
+    def __init__(self, width: list[int], feature_dim: int, hidden: list[int], encoder: str = "pointnet"):
         super().__init__()
-        self.encoder = Encoder(width, feature_dim)
+        self.encoder = Encoder(width, feature_dim, encoder)
         self.head = mlp(self.encoder.dim, hidden, ACT_DIM)
 
     def forward(self, pts: torch.Tensor, feat: torch.Tensor) -> torch.Tensor:

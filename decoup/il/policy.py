@@ -25,13 +25,15 @@ BCQ_KEYS = ("gamma", "tau", "phi", "lmbda", "samples", "act_samples", "reward_sh
 def spec(il_cfg) -> dict:
     """What rebuilds the network: the algorithm and its sizes (plain values, saved in the artifact)."""
     return dict(algo=il_cfg.algo, width=list(il_cfg.width), feature_dim=il_cfg.feature_dim, hidden=list(il_cfg.hidden),
-                points=il_cfg.points, **({k: il_cfg[k] for k in BCQ_KEYS} if il_cfg.algo == "bcq" else {}))
+                points=il_cfg.points, encoder=il_cfg.encoder,
+                **({k: il_cfg[k] for k in BCQ_KEYS} if il_cfg.algo == "bcq" else {}))
 
 
 def build(s: dict) -> nn.Module:
+    encoder = s.get("encoder", "pointnet")  # artifacts from before the choice: PointNet
     if s["algo"] == "bc":
-        return BCPolicy(s["width"], s["feature_dim"], s["hidden"])
-    return BCQ(s["width"], s["feature_dim"], s["hidden"], **{k: s[k] for k in BCQ_KEYS})
+        return BCPolicy(s["width"], s["feature_dim"], s["hidden"], encoder)
+    return BCQ(s["width"], s["feature_dim"], s["hidden"], **{k: s[k] for k in BCQ_KEYS}, encoder=encoder)
 
 
 class ILPolicy:
