@@ -38,8 +38,10 @@ def test_each_experiment_plans_its_cells_each_step_after_what_it_needs(name, tmp
     assert len(cells) == _cells(cfg) > 0
     assert len({tuple(sorted(s.cell.items())) for s in cells}) == len(cells)  # no cell twice
     assert len({s.name for s in steps}) == len(steps)  # names tell the steps apart
-    for i, step in enumerate(steps):
-        assert all(steps.index(n) < i for n in step.needs), step.name
+    for order in (steps, pipeline.by_chain(steps)):  # as planned, and as the scheduler takes them
+        assert sorted(map(id, order)) == sorted(map(id, steps))
+        for i, step in enumerate(order):
+            assert all(order.index(n) < i for n in step.needs), step.name
     for s in cells:  # each evaluation reads the skill of its own training seed (or its IL policy's)
         policy = s.overrides.get("eval.il_policy") or s.overrides["eval.policy"]
         assert policy.overrides["seed"] == s.cell["training"], s.name
@@ -52,6 +54,14 @@ def test_each_experiment_plans_its_cells_each_step_after_what_it_needs(name, tmp
     assert f"[pipeline] experiment {name}: {len(cells)} cells" in proc.stderr
     assert f"pipeline: {len(steps)} steps to run, 0 up to date (nothing was run)" in proc.stdout
     assert not (tmp_path / "pipeline").exists()  # a check writes nothing
+
+
+def test_the_steps_with_the_longest_chain_after_them_start_first():
+    # the main job: the collections (-> vision -> its evaluations) before the trainings (-> their evaluations), the
+    # trainings in graph order (the skill first), the evaluations last
+    order = [s.name for s in pipeline.by_chain(pipeline.graph(config.load([])))]
+    assert order[:5] == ["collect", "collect (val cabinets)", "train-rl", "train-rl (SAC-robot)", "train-vision"]
+    assert all(name.startswith("eval ") for name in order[5:])
 
 
 def test_table_i_runs_three_trainings_of_the_skill_and_of_sac_robot_and_one_vision_artifact():

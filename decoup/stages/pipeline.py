@@ -16,7 +16,9 @@ checkpoints and complete shards (the steps run with resume=true).
 
 Steps whose inputs are ready run side by side on `pipeline.workers` slots, a step taking as many as it runs
 processes (eval.workers, collect.workers), or the slots left free beside a running step (its episodes are seeded,
-so the process count changes nothing in them), each in a process of its own with its output in
+so the process count changes nothing in them). Of the ready steps, the one with the longest chain of steps after it
+starts first (the collections before the trainings: the vision training and its evaluations wait on them, while the
+trainings' evaluations fill the cores at the end). Each runs in a process of its own with its output in
 <outputs_dir>/pipeline/logs/; with one slot they run in this process. `pipeline.launcher=slurm` submits each step
 as a SLURM job instead (submitit), the same command line a local worker runs.
 """
@@ -278,6 +280,16 @@ def _minutes(seconds: float) -> str:
     return f"{seconds / 60:.0f} min" if seconds >= 90 else f"{seconds:.0f} s"
 
 
+def by_chain(steps: list[Step]) -> list[Step]:
+    """The steps, those with the longest chain of steps waiting on them first (graph order among equals); every step
+    still comes after the steps it needs."""
+    chain = {id(s): 1 for s in steps}
+    for step in reversed(steps):  # graph order: a step's dependents come after it
+        for need in step.needs:
+            chain[id(need)] = max(chain[id(need)], chain[id(step)] + 1)
+    return sorted(steps, key=lambda s: -chain[id(s)])
+
+
 class Pipeline:
     """Runs steps in dependency order, skipping those already done; `dry`: runs nothing, only tells which steps are
     done and which would run (a step after one that would run would run too)."""
@@ -318,6 +330,7 @@ class Pipeline:
 
     def run(self, steps: list[Step]) -> None:
         cells = [s for s in steps if s.cell is not None]
+        steps = by_chain(steps)
         running: dict = {}  # step -> (handle, started)
         failed: list[tuple[Step, str]] = []
         try:
