@@ -620,7 +620,7 @@ def conf_copy(tmp: Path):
     from decoup import config
 
     conf = tmp / "conf"
-    shutil.copytree(REPO / "conf", conf)
+    shutil.copytree(config.PACKAGE_CONF, conf)
     old, config.CONF_DIR = config.CONF_DIR, conf
     try:
         yield conf

@@ -23,8 +23,10 @@ from decoup import seeds
 from decoup.errors import UserError
 from decoup.variants import VARIANTS
 
-CONF_DIR = Path(os.environ.get("DECOUP_CONF", Path(__file__).resolve().parent.parent / "conf"))
-REPO_ROOT = Path(__file__).resolve().parent.parent
+# The configuration ships inside the package (a wheel runs anywhere); DECOUP_CONF names a folder of one's own to use
+# instead, made by `decoup config copy DIR` and edited there (a robot or an experiment of one's own).
+PACKAGE_CONF = Path(__file__).resolve().parent / "conf"
+CONF_DIR = Path(os.environ.get("DECOUP_CONF") or PACKAGE_CONF)
 
 
 def option(default=None, help: str = "", *, factory=None):
@@ -54,7 +56,7 @@ def describe(key: str) -> str:
 class CabinetsConfig:
     source: str = option("procedural", "procedural (the embedded default) | libero (LIBERO's cabinets, the [libero] "
                                        "extra) | mjcf, urdf (MJCF or URDF files under cabinets.root) | partnet")
-    catalog: str = "default"  # committed catalog data/cabinets/<catalog>.json (procedural source)
+    catalog: str = "default"  # committed catalog decoup/data/cabinets/<catalog>.json (procedural source)
     root: str | None = option(None, "mjcf, urdf: a file or a folder of them; partnet: the folder holding "
                                     "dataset/<id>/mobility.urdf")
     scale: float | None = option(None, "scale of third-party cabinets (default: libero 2.5, mjcf and urdf 1.0, "
@@ -618,7 +620,8 @@ def load(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     from omegaconf.errors import OmegaConfBaseException
 
     if not (CONF_DIR / "config.yaml").is_file():
-        raise UserError(f"no config.yaml in {CONF_DIR}", "run from a decoup checkout or set DECOUP_CONF=<repo>/conf")
+        raise UserError(f"no config.yaml in {CONF_DIR} (DECOUP_CONF)",
+                        "point DECOUP_CONF at a folder made by 'decoup config copy DIR', or unset it")
     _register_schema()
     GlobalHydra.instance().clear()
     try:

@@ -1,11 +1,12 @@
 """The command line: help, config show, and every user-error path (exit 2, one line, no traceback)."""
 
 import os
+import subprocess
 
 import pytest
 import yaml
 
-from tests.conftest import assert_user_error, run_cli, run_main
+from tests.conftest import DECOUP, assert_user_error, run_cli, run_main
 from tests.test_pipeline import ARGS as PIPELINE
 
 
@@ -236,3 +237,23 @@ def test_sizes_in_messages_read_as_a_person_reads_them():
     from decoup.config import _size
 
     assert [_size(n) for n in (0, 512, 2_500, 3.4e6, 120e9)] == ["0 bytes", "512 bytes", "2.5 kB", "3.4 MB", "120 GB"]
+
+
+def test_a_copied_configuration_folder_is_used_through_decoup_conf(tmp_path):
+    conf = tmp_path / "myconf"
+    proc = run_main("config", "copy", str(conf))
+    assert proc.returncode == 0, proc.stderr
+    assert (conf / "config.yaml").is_file() and (conf / "robot" / "mobile_panda.yaml").is_file()
+    assert_user_error(run_main("config", "copy", str(conf)), "exists already")
+    # a robot of one's own, in the copy only: the shipped folder does not know it, the copy does
+    text = (conf / "robot" / "mobile_panda.yaml").read_text().replace("name: mobile_panda", "name: my_panda")
+    (conf / "robot" / "my_panda.yaml").write_text(text)
+    assert run_cli("config", "show", "robot=my_panda").returncode == 2
+    env = {**os.environ, "DECOUP_CONF": str(conf)}
+    shown = subprocess.run([*DECOUP, "config", "show", "robot=my_panda"], capture_output=True, text=True, env=env,
+                           cwd=tmp_path)
+    assert shown.returncode == 0, shown.stderr
+    assert yaml.safe_load(shown.stdout)["robot"]["name"] == "my_panda"
+    missing = subprocess.run([*DECOUP, "config", "show"], capture_output=True, text=True, cwd=tmp_path,
+                             env={**os.environ, "DECOUP_CONF": str(tmp_path / "nowhere")})
+    assert_user_error(missing, "DECOUP_CONF", "decoup config copy")

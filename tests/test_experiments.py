@@ -7,9 +7,9 @@ import pytest
 from decoup import config
 from decoup import variants as registry
 from decoup.stages import pipeline
-from tests.conftest import REPO, assert_user_error, run_main
+from tests.conftest import assert_user_error, run_main
 
-EXPERIMENTS = sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml"))
+EXPERIMENTS = sorted(p.stem for p in (config.PACKAGE_CONF / "experiment").glob("*.yaml"))
 
 
 def test_the_experiments_of_the_paper_ship():

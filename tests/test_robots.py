@@ -21,7 +21,7 @@ from decoup.control.qp import WholeBodyController
 from decoup.errors import UserError
 from decoup.sim import robot_check, robots
 from tests import ros_package_fixture as ros
-from tests.conftest import REPO, assert_user_error, run_cli, run_main
+from tests.conftest import assert_user_error, run_cli, run_main
 
 NAMES = robots.names()
 
@@ -76,7 +76,7 @@ def test_a_robot_file_naming_a_missing_frame_is_one_line(tmp_path, monkeypatch):
                       "hand_link", "no_such_link")
     # a robot file of its own, in a copy of the configuration folder
     conf = tmp_path / "conf"
-    shutil.copytree(REPO / "conf", conf)
+    shutil.copytree(config.PACKAGE_CONF, conf)
     text = (conf / "robot" / "fetch.yaml").read_text().replace("name: fetch", "name: fetch_broken")
     (conf / "robot" / "fetch_broken.yaml").write_text(text.replace("hand_link: gripper_link", "hand_link: hand"))
     monkeypatch.setattr(config, "CONF_DIR", conf)
@@ -95,7 +95,7 @@ def test_a_robot_file_naming_a_missing_frame_is_one_line(tmp_path, monkeypatch):
 ], ids=["number-for-list", "text-for-number", "section-for-list"])
 def test_a_wrongly_typed_robot_file_names_its_file_key_and_value(tmp_path, monkeypatch, old, new, key, value):
     conf = tmp_path / "conf"
-    shutil.copytree(REPO / "conf", conf)
+    shutil.copytree(config.PACKAGE_CONF, conf)
     text = (conf / "robot" / "fetch.yaml").read_text().replace("name: fetch", "name: fetch_typo")
     assert old in text
     (conf / "robot" / "fetch_typo.yaml").write_text(text.replace(old, new, 1))
@@ -106,7 +106,7 @@ def test_a_wrongly_typed_robot_file_names_its_file_key_and_value(tmp_path, monke
 
 def test_a_robot_file_that_is_not_yaml_is_one_line_naming_its_line(tmp_path, monkeypatch):
     conf = tmp_path / "conf"
-    shutil.copytree(REPO / "conf", conf)
+    shutil.copytree(config.PACKAGE_CONF, conf)
     (conf / "robot" / "twice.yaml").write_text("name: twice\nname: again\n")
     monkeypatch.setattr(config, "CONF_DIR", conf)
     assert_user_error(run_main("robots", "check", "robot=twice"), "twice.yaml, line 2", "duplicate key")
@@ -151,7 +151,7 @@ def test_a_robot_drawn_with_its_collision_geometry_keeps_every_shape_that_hides_
 def _conf(tmp_path, monkeypatch):
     """A copy of the configuration folder, the one this process reads."""
     conf = tmp_path / "conf"
-    shutil.copytree(REPO / "conf", conf)
+    shutil.copytree(config.PACKAGE_CONF, conf)
     monkeypatch.setattr(config, "CONF_DIR", conf)
     return conf
 

@@ -12,6 +12,7 @@ import os
 import signal
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 from decoup import __version__
 from decoup.errors import UserError
@@ -152,6 +153,20 @@ def cmd_config_show(args):
     return 0
 
 
+def cmd_config_copy(args):
+    import shutil
+
+    from decoup import config
+
+    dest = Path(args.dir).expanduser()
+    if dest.exists():
+        raise UserError(f"{dest} exists already", "name a folder that does not exist yet")
+    shutil.copytree(config.CONF_DIR, dest)
+    print(f"copied {config.CONF_DIR} to {dest}; edit it (add robot/<name>.yaml, experiment/<name>.yaml) and use it "
+          f"with DECOUP_CONF={dest.resolve()}")
+    return 0
+
+
 def cmd_robots_list(args):
     from decoup.sim import robot_check
 
@@ -238,6 +253,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_command(cfg_sub, "show", "print the resolved configuration (with your overrides applied)",
                  "Print the configuration that a command with these overrides would run with.",
                  COMMON_FLAGS + CABINET_FLAGS, cmd_config_show)
+    copy = cfg_sub.add_parser("copy", help="copy the configuration folder, to edit and use with DECOUP_CONF",
+                              description="Copy the configuration folder in use (the one shipped inside the package, "
+                                          "or DECOUP_CONF's) to DIR, a new folder: add a robot (robot/<name>.yaml) or "
+                                          "an experiment (experiment/<name>.yaml) there and run with "
+                                          "DECOUP_CONF=DIR.", epilog=EPILOG)
+    copy.add_argument("dir", metavar="DIR", help="the new folder")
+    copy.set_defaults(run=cmd_config_copy, flags=[])
 
     cab = sub.add_parser("cabinets", help="list or preview the cabinet catalog",
                          description="The cabinet catalog: 37 procedural cabinets by default (15 train, 12 val for "
