@@ -264,7 +264,9 @@ class VisionConfig:
     # optional held-out dataset for the metrics (collected with --split val, or test to report)
     heldout_dataset: str = option("", "held-out dataset artifact for the metrics (val cabinets)")
     members: int = option(3, "PointNets per ensemble")
-    epochs: int = option(15, "training epochs per member (early stopping on validation loss)")
+    # 8 rather than 15: the same held-out handle error and opening error within the members' spread at half the cost
+    # (BENCHMARKS.md "Vision", the training budget, chosen on val)
+    epochs: int = option(8, "training epochs per member (early stopping on validation loss)")
     batch_size: int = 64
     lr: float = 1e-3
     val_fraction: float = 0.2  # of episodes
