@@ -617,15 +617,15 @@ _probe_disk_full()
 # ---- MJCF / URDF / robot files -----------------------------------------------------------------------------------
 @contextlib.contextmanager
 def conf_copy(tmp: Path):
-    from decoup import config
+    from decoup import paths
 
     conf = tmp / "conf"
-    shutil.copytree(config.PACKAGE_CONF, conf)
-    old, config.CONF_DIR = config.CONF_DIR, conf
+    shutil.copytree(paths.PACKAGE_CONF, conf)
+    old, paths.CONF_DIR = paths.CONF_DIR, conf
     try:
         yield conf
     finally:
-        config.CONF_DIR = old
+        paths.CONF_DIR = old
 
 
 def _robot_file(edit: Callable[[str], str], *needles: str, command=("robots", "check", "robot=probe_bot")):

@@ -44,7 +44,7 @@ def load(store: ArtifactStore, refs: str) -> dict:
         ids.append(art.id)
     if len({(i["variant"], i["split"]) for i in infos}) > 1:
         raise SystemExit(f"{refs}: pooled artifacts must share variant and split")
-    from decoup.stages.report import cabinet_set
+    from decoup.cells import cabinet_set
 
     where = cabinet_set(art.manifest["config"])
     split = infos[0]["split"] if where == "default" else f"{infos[0]['split']} ({where})"

@@ -19,14 +19,9 @@ from typing import Any
 import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from decoup import seeds
+from decoup import paths, seeds
 from decoup.errors import UserError
 from decoup.variants import VARIANTS
-
-# The configuration ships inside the package (a wheel runs anywhere); DECOUP_CONF names a folder of one's own to use
-# instead, made by `decoup config copy DIR` and edited there (a robot or an experiment of one's own).
-PACKAGE_CONF = Path(__file__).resolve().parent / "conf"
-CONF_DIR = Path(os.environ.get("DECOUP_CONF") or PACKAGE_CONF)
 
 
 def option(default=None, help: str = "", *, factory=None):
@@ -527,7 +522,7 @@ def _one_line(exc: BaseException) -> str:
     what = next((ln for ln in deeper + text if not ln.startswith(("In '", "full_key:", "reference_type",
                                                                     "object_type"))), msg)
     group = re.match(r"In '([\w-]+)/([\w.-]+)'", msg)
-    where = CONF_DIR / group[1] / f"{group[2]}.yaml" if group else None
+    where = paths.CONF_DIR / group[1] / f"{group[2]}.yaml" if group else None
     if where is not None and where.is_file() and not key:  # a list where the schema has a section, or the reverse
         key = _mistyped(OmegaConf.load(where), OmegaConf.structured(Config).get(group[1]), f"{group[1]}.") or ""
     if group and key.startswith(f"{group[1]}."):
@@ -536,7 +531,7 @@ def _one_line(exc: BaseException) -> str:
             node = OmegaConf.select(OmegaConf.load(where), key[len(group[1]) + 1:], default="<absent>")
             value = repr(OmegaConf.to_container(node) if OmegaConf.is_config(node) else node)
             held = f" holds {value if len(value) <= 60 else value[:57] + '...'}:"
-        return f"{where.relative_to(CONF_DIR.parent)}: {key[len(group[1]) + 1:]}{held} {what}"
+        return f"{where.relative_to(paths.CONF_DIR.parent)}: {key[len(group[1]) + 1:]}{held} {what}"
     return what + (f" (key '{key}')" if key else "") if len(chain) > 1 else msg
 
 
@@ -621,13 +616,13 @@ def load(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    if not (CONF_DIR / "config.yaml").is_file():
-        raise UserError(f"no config.yaml in {CONF_DIR} (DECOUP_CONF)",
+    if not (paths.CONF_DIR / "config.yaml").is_file():
+        raise UserError(f"no config.yaml in {paths.CONF_DIR} (DECOUP_CONF)",
                         "point DECOUP_CONF at a folder made by 'decoup config copy DIR', or unset it")
     _register_schema()
     GlobalHydra.instance().clear()
     try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        with initialize_config_dir(config_dir=str(paths.CONF_DIR), version_base="1.3"):
             cfg = compose(config_name="config", overrides=list(overrides))
     except yaml.YAMLError as exc:  # a config file (a robot's, an experiment's) that is not YAML
         raise UserError(f"bad config file: {_yaml_problem(exc)}", "fix the YAML at that line") from None

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from decoup import config
+from decoup import paths
 from decoup.sim import robots
 
 PACKAGE = "ros_arm_description"
@@ -75,7 +75,7 @@ def write_package(root: Path, folder: str = PACKAGE, package: str = PACKAGE) -> 
 def robot_file(conf: Path, name: str, arm_urdf: Path, **model) -> Path:
     """conf/robot/<name>.yaml: conf/robot/xarm7_mobile.yaml's robot with the arm of `arm_urdf` grafted instead of
     the xArm7, no rest pose, and the model keys given (e.g. package_dirs)."""
-    data = yaml.safe_load((config.PACKAGE_CONF / "robot" / "xarm7_mobile.yaml").read_text())
+    data = yaml.safe_load((paths.PACKAGE_CONF / "robot" / "xarm7_mobile.yaml").read_text())
     data["name"] = name
     data["model"]["graft"]["arm"] = str(arm_urdf)
     del data["model"]["rest"]

@@ -60,7 +60,7 @@ def test_a_disk_that_fills_under_torch_is_one_disk_error_and_leaves_no_half_file
     import torch
 
     from decoup.artifacts import ArtifactStore, torch_save_atomic
-    from decoup.cli.main import guarded
+    from decoup.cli.guard import guarded
 
     def full(*args, **kwargs):
         raise RuntimeError(message)

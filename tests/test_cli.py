@@ -206,7 +206,7 @@ def test_a_stop_that_surfaces_as_another_exception_ends_with_the_one_line(tmp_pa
     import time
 
     from decoup import processes
-    from decoup.cli import main as cli
+    from decoup.cli import guard as cli
     from decoup.stages import report
 
     def run(cfg):

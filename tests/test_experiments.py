@@ -4,12 +4,12 @@ step after the steps it needs; a bad experiment is one line; a step's SLURM job 
 
 import pytest
 
-from decoup import config
+from decoup import config, paths
 from decoup import variants as registry
 from decoup.stages import pipeline
 from tests.conftest import assert_user_error, run_main
 
-EXPERIMENTS = sorted(p.stem for p in (config.PACKAGE_CONF / "experiment").glob("*.yaml"))
+EXPERIMENTS = sorted(p.stem for p in (paths.PACKAGE_CONF / "experiment").glob("*.yaml"))
 
 
 def test_the_experiments_of_the_paper_ship():

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from decoup import config
+from decoup import config, paths
 from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import WholeBodyController
 from decoup.errors import UserError
@@ -76,10 +76,10 @@ def test_a_robot_file_naming_a_missing_frame_is_one_line(tmp_path, monkeypatch):
                       "hand_link", "no_such_link")
     # a robot file of its own, in a copy of the configuration folder
     conf = tmp_path / "conf"
-    shutil.copytree(config.PACKAGE_CONF, conf)
+    shutil.copytree(paths.PACKAGE_CONF, conf)
     text = (conf / "robot" / "fetch.yaml").read_text().replace("name: fetch", "name: fetch_broken")
     (conf / "robot" / "fetch_broken.yaml").write_text(text.replace("hand_link: gripper_link", "hand_link: hand"))
-    monkeypatch.setattr(config, "CONF_DIR", conf)
+    monkeypatch.setattr(paths, "CONF_DIR", conf)
     assert_user_error(run_main("eval", "robot=fetch_broken", "--check"), "fetch_broken", "hand_link hand")
     assert_user_error(run_main("eval", "robot.name=fetch", "--check"), "robot=fetch")
     # the list shows the broken robot as unusable, and every other robot as it is
@@ -95,20 +95,20 @@ def test_a_robot_file_naming_a_missing_frame_is_one_line(tmp_path, monkeypatch):
 ], ids=["number-for-list", "text-for-number", "section-for-list"])
 def test_a_wrongly_typed_robot_file_names_its_file_key_and_value(tmp_path, monkeypatch, old, new, key, value):
     conf = tmp_path / "conf"
-    shutil.copytree(config.PACKAGE_CONF, conf)
+    shutil.copytree(paths.PACKAGE_CONF, conf)
     text = (conf / "robot" / "fetch.yaml").read_text().replace("name: fetch", "name: fetch_typo")
     assert old in text
     (conf / "robot" / "fetch_typo.yaml").write_text(text.replace(old, new, 1))
-    monkeypatch.setattr(config, "CONF_DIR", conf)
+    monkeypatch.setattr(paths, "CONF_DIR", conf)
     assert_user_error(run_main("robots", "check", "robot=fetch_typo"), "conf/robot/fetch_typo.yaml", key,
                       f"holds {value}")
 
 
 def test_a_robot_file_that_is_not_yaml_is_one_line_naming_its_line(tmp_path, monkeypatch):
     conf = tmp_path / "conf"
-    shutil.copytree(config.PACKAGE_CONF, conf)
+    shutil.copytree(paths.PACKAGE_CONF, conf)
     (conf / "robot" / "twice.yaml").write_text("name: twice\nname: again\n")
-    monkeypatch.setattr(config, "CONF_DIR", conf)
+    monkeypatch.setattr(paths, "CONF_DIR", conf)
     assert_user_error(run_main("robots", "check", "robot=twice"), "twice.yaml, line 2", "duplicate key")
 
 
@@ -151,8 +151,8 @@ def test_a_robot_drawn_with_its_collision_geometry_keeps_every_shape_that_hides_
 def _conf(tmp_path, monkeypatch):
     """A copy of the configuration folder, the one this process reads."""
     conf = tmp_path / "conf"
-    shutil.copytree(config.PACKAGE_CONF, conf)
-    monkeypatch.setattr(config, "CONF_DIR", conf)
+    shutil.copytree(paths.PACKAGE_CONF, conf)
+    monkeypatch.setattr(paths, "CONF_DIR", conf)
     return conf
 
 

@@ -7,20 +7,20 @@ in its --help, each flag a shorthand for one config key (`--split test` is `cabi
 from __future__ import annotations
 
 import argparse
-import errno
-import os
-import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 from decoup import __version__
+from decoup.cli.guard import _PROGRAM, guarded
 from decoup.errors import UserError
 
 ADDING_A_ROBOT = """\
 adding a robot:
-  1. Copy conf/robot/fetch.yaml. Set model.urdf (under mani_skill's assets, or an absolute path; a
-     `graft` puts another arm on a body). Name the base group (x, y, yaw, lift), the arm joints, the
+  1. Copy robot/fetch.yaml of the configuration folder (decoup/conf/ in a checkout; from an installed
+     package, first 'decoup config copy DIR' and DECOUP_CONF=DIR), drop its rest. Set model.urdf (under
+     mani_skill's assets, or an absolute path; a `graft` puts another arm on a body). Name the base
+     group (x, y, yaw, lift), the arm joints, the
      two fingers, their links and pad lines, joints to hold still, and the camera mount (a base link;
      camera.position moves the body cameras on it, as Fetch's file does to see past its head).
   2. Set hand_link and hand_offset: where the skill's hand frame (approach along z, fingers along y,
@@ -156,13 +156,13 @@ def cmd_config_show(args):
 def cmd_config_copy(args):
     import shutil
 
-    from decoup import config
+    from decoup import paths
 
     dest = Path(args.dir).expanduser()
     if dest.exists():
         raise UserError(f"{dest} exists already", "name a folder that does not exist yet")
-    shutil.copytree(config.CONF_DIR, dest)
-    print(f"copied {config.CONF_DIR} to {dest}; edit it (add robot/<name>.yaml, experiment/<name>.yaml) and use it "
+    shutil.copytree(paths.CONF_DIR, dest)
+    print(f"copied {paths.CONF_DIR} to {dest}; edit it (add robot/<name>.yaml, experiment/<name>.yaml) and use it "
           f"with DECOUP_CONF={dest.resolve()}")
     return 0
 
@@ -362,46 +362,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-# What an interrupted command keeps, and how to go on.
-RESUMABLE = "finished artifacts, checkpoints and shards are kept: the same command with resume=true continues"
-INTERRUPTED = {"train-rl": RESUMABLE, "collect": RESUMABLE, "train-il": RESUMABLE, "pipeline": RESUMABLE,
-               "sweep": RESUMABLE, None: "nothing of this run was published (earlier artifacts are untouched): run "
-                                        "the same command again"}
-
-
-_PROGRAM: list[bool] = []  # main runs as the program (not called by another Python program, the tests)
-STOP_GRACE_S = 30  # after a stop, the most the cleanup (closing envs and workers) may take
-
-
-def _interrupt(signum, frame):
-    """SIGTERM (and Ctrl-C) end a run like a KeyboardInterrupt. Raised inside a finalizer (`__del__`) it would be
-    swallowed, so there the handler only records the stop and the next loop step raises it
-    (`processes.raise_if_stopped`). Raised at an arbitrary point it can surface as another exception from the
-    library code it interrupted: `main` knows it was a stop. A cleanup that hangs is cut off after STOP_GRACE_S
-    (checkpoints and shards are written atomically, so nothing finished is lost)."""
-    from decoup.processes import STOP
-
-    if not STOP and any(_PROGRAM):
-        signal.signal(signal.SIGALRM, _give_up)
-        signal.alarm(STOP_GRACE_S)
-    STOP.append(signum)
-    f = frame
-    while f is not None:
-        if f.f_code.co_name == "__del__":
-            return
-        f = f.f_back
-    raise KeyboardInterrupt
-
-
-def _give_up(signum, frame):
-    sys.stderr.write(f"decoup: interrupted; {RESUMABLE} (cleanup cut off after {STOP_GRACE_S} s)\n")
-    sys.stderr.flush()
-    os._exit(130)
-
-
-DISK_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)  # the machine's fault, not the code's: one line
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     # Overrides may sit between flags (`decoup oracle preset=smoke --split test seed=3`): argparse hands the later
@@ -418,46 +378,6 @@ def main(argv: list[str] | None = None) -> int:
     _PROGRAM[:] = [argv is None]
     sys.exit(guarded(args.command, lambda: args.run(args)))
 
-
-def guarded(command: str | None, work: Callable[[], int | None]) -> int:
-    """Run a command's work with decoup's handling of stops and errors: its exit code (2 and one line for a user's
-    error or a full disk, 130 for a stop)."""
-    before = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
-    signal.signal(signal.SIGTERM, _interrupt)  # a scheduler's stop ends the run like Ctrl-C
-    if before[signal.SIGINT] is signal.default_int_handler:  # not where the shell ignores it
-        signal.signal(signal.SIGINT, _interrupt)
-    from decoup.processes import STOP
-
-    interrupted = f"decoup: interrupted; {INTERRUPTED.get(command, INTERRUPTED[None])}\n"
-    try:
-        code = work() or 0
-    except UserError as exc:
-        sys.stderr.write(f"decoup: error: {exc}\n")
-        code = exc.exit_code
-    except KeyboardInterrupt:
-        sys.stderr.write(interrupted)
-        code = 130
-    except OSError as exc:
-        if exc.errno not in DISK_ERRORS:
-            if not STOP:
-                raise
-            sys.stderr.write(interrupted)
-            code = 130
-        else:
-            where = f" writing {exc.filename}" if exc.filename else ""
-            again = "rerun with resume=true (finished shards and checkpoints are kept)" if \
-                INTERRUPTED.get(command) == RESUMABLE else "run the same command again (nothing was published)"
-            sys.stderr.write(f"decoup: error: {exc.strerror}{where}; free space or point outputs_dir= elsewhere, "
-                             f"then {again}\n")
-            code = 2
-    except Exception:
-        if not STOP:
-            raise
-        sys.stderr.write(interrupted)  # the stop, surfacing through the code it interrupted
-        code = 130
-    for sig, handler in before.items():  # a caller in this process (the tests) keeps its own handling
-        signal.signal(sig, handler)
-    return code
 
 if __name__ == "__main__":
     main()

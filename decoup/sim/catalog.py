@@ -27,9 +27,9 @@ from omegaconf import OmegaConf
 
 from decoup.config import FILE_SOURCES
 from decoup.errors import UserError
+from decoup.paths import CATALOG_DIR
 from decoup.sim.cabinets import CabinetSpec, cabinet_id, generate, problems
 
-CATALOG_DIR = Path(__file__).resolve().parent.parent / "data" / "cabinets"  # package data
 CATALOG_VERSION = 1
 N_DEFAULT, N_TRAIN_DEFAULT, N_VAL_DEFAULT = 25, 15, 12
 N_OOD = 10
@@ -123,7 +123,6 @@ CABINET_SETS = {DEFAULT_SET: {}, "ood": {"cabinets.catalog": "ood"}, "libero": {
 
 
 def _files_select(cab_cfg):
-    from pathlib import Path
 
     from decoup.sim import articulated
 

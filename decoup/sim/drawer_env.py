@@ -131,7 +131,8 @@ class DecoupDrawerEnv(BaseEnv):
         """This world's agent: the registered class with this world's settings (drive, limits, cameras) as class
         attributes of a subclass of its own, since ManiSkill builds agents from a class; worlds of both kinds with
         other settings share a process."""
-        from decoup.sim.robots import agent_class, drawn_urdf, robot_urdf
+        from decoup.sim.robot_agent import agent_class
+        from decoup.sim.robots import drawn_urdf, robot_urdf
 
         if self.robot_uids == self.FLOATING:
             urdf = drawn_urdf(robot_urdf(fg.SHIPPED_URDF), self.camera_cfg["draw_robot"])

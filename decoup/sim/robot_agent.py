@@ -3,20 +3,19 @@ controllers, finger position targets, three body cameras, the hand frame the ski
 
 from __future__ import annotations
 
-import numpy as np
 import sapien
 import torch
 from mani_skill.agents.base_agent import BaseAgent
 from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVelControllerConfig
 
 from decoup.sim.floating_gripper import FINGER_LIMITS, finger_state
-from decoup.sim.robots import ROBOT_COLLISION_BIT, VEL_CAP_MARGIN, RobotModel, body_camera_configs
+from decoup.sim.robots import ROBOT_COLLISION_BIT, VEL_CAP_MARGIN, RobotModel, body_camera_configs, drawn_urdf
 
 HELD_STIFFNESS, HELD_DAMPING = 1e4, 1e3  # joints outside the QP (a head) stay where the rest pose puts them
 
 
 class DecoupRobot(BaseAgent):
-    # Each world's subclass sets these (robots.agent_class).
+    # Each world's subclass sets these (agent_class, below).
     model: RobotModel
     base_vel_limit: tuple[float, ...]
     arm_vel_limit: float
@@ -118,11 +117,13 @@ class DecoupRobot(BaseAgent):
         return [int(link.per_scene_id[0]) for link in self.robot.links]
 
 
-def rest_hand_in_base(model: RobotModel) -> np.ndarray:
-    """4x4 pose of the skill's hand frame in the base frame at the rest pose (placo, no simulator)."""
-    from decoup.control.kinematics import RobotKinematics
-
-    kin = RobotKinematics(model)
-    rest = dict(model.rest)
-    q = np.array([0.0, 0.0, 0.0] + [rest[j] for j in model.lift_and_arm])
-    return kin.hand_pose(q)
+def agent_class(model: RobotModel, camera: dict, base_vel_limit, arm_vel_limit: float):
+    """The agent class of one robot in one world (ManiSkill builds agents from a class): DecoupRobot with this
+    world's settings as class attributes."""
+    fingers = {link: dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1) for link in model.finger_links}
+    return type(f"DecoupRobot_{model.name}", (DecoupRobot,), dict(
+        uid=model.uid, urdf_path=str(drawn_urdf(model.urdf_path(), camera["draw_robot"])), model=model,
+        camera=dict(camera),
+        base_vel_limit=tuple(base_vel_limit), arm_vel_limit=float(arm_vel_limit),
+        urdf_config=dict(_materials=dict(gripper=dict(static_friction=2.0, dynamic_friction=2.0, restitution=0.0)),
+                         link=fingers)))

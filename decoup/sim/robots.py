@@ -60,9 +60,9 @@ def rest_optional():
 
 
 def conf_dir() -> Path:
-    from decoup.config import CONF_DIR
+    from decoup import paths
 
-    return CONF_DIR / "robot"
+    return paths.CONF_DIR / "robot"
 
 
 def names() -> list[str]:
@@ -559,17 +559,3 @@ def _quat_z(a: float) -> list[float]:
 
 def _quat_y(a: float) -> list[float]:
     return [float(np.cos(a / 2)), 0.0, float(np.sin(a / 2)), 0.0]
-
-
-def agent_class(model: RobotModel, camera: dict, base_vel_limit, arm_vel_limit: float):
-    """The agent class of one robot in one world (ManiSkill builds agents from a class): DecoupRobot with this
-    world's settings as class attributes."""
-    from decoup.sim.robot_agent import DecoupRobot
-
-    fingers = {link: dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1) for link in model.finger_links}
-    return type(f"DecoupRobot_{model.name}", (DecoupRobot,), dict(
-        uid=model.uid, urdf_path=str(drawn_urdf(model.urdf_path(), camera["draw_robot"])), model=model,
-        camera=dict(camera),
-        base_vel_limit=tuple(base_vel_limit), arm_vel_limit=float(arm_vel_limit),
-        urdf_config=dict(_materials=dict(gripper=dict(static_friction=2.0, dynamic_friction=2.0, restitution=0.0)),
-                         link=fingers)))

@@ -560,7 +560,7 @@ def run(cfg, dry: bool = False) -> int:
 
 
 if __name__ == "__main__":  # one step in a worker process or a SLURM job: `python -m decoup.stages.pipeline JOB`
-    from decoup.cli.main import guarded
+    from decoup.cli.guard import guarded
 
     payload = json.loads(Path(sys.argv[1]).read_text())
     sys.exit(guarded(payload["name"], lambda: execute(payload) and 0))

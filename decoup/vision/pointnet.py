@@ -85,7 +85,7 @@ class PointNet(nn.Module):
 
     def forward(self, pts: torch.Tensor) -> torch.Tensor:
         """pts [b, n, 9] -> [b, out_dim]. The per-point layers run on the points as rows ([b * n, channels]): the
-        same function as the Conv1d layers on [b, channels, n], about 1.25x faster to train on a CPU (one matrix
+        same function as the Conv1d layers on [b, channels, n], about 1.15x faster to train on a CPU (one matrix
         product a layer, no strided copies); the parameters stay the Conv1d's, so every artifact loads."""
         return self.head(self.per_point(pts).max(dim=1).values)
 
