@@ -21,6 +21,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from decoup import paths, seeds
 from decoup.errors import UserError
+from decoup.sources import SOURCES
 from decoup.variants import VARIANTS
 
 
@@ -382,10 +383,8 @@ class Config:
                                  "finished shards)")
 
 
-# Cabinets read from the user's files (decoup/sim/articulated.py), each with the suffix of its files.
-FILE_SOURCES = {"mjcf": ".xml", "urdf": ".urdf"}
 CHOICES = {
-    "cabinets.source": ("procedural", "libero", *FILE_SOURCES, "partnet"),
+    "cabinets.source": tuple(SOURCES),
     "cabinets.split": ("train", "val", "test", "all"),
     "cabinets.split_id": (0, 1, 2, 3),
     "cabinets.train_size": (5, 10, 15),
@@ -682,12 +681,10 @@ def validate(cfg: DictConfig) -> None:
     if cfg.rl.buffer_size < cfg.rl.batch_size:
         raise UserError(f"bad value for 'rl.buffer_size': {cfg.rl.buffer_size} < rl.batch_size ({cfg.rl.batch_size})",
                         "use a replay buffer at least one batch large")
-    if cfg.cabinets.source == "partnet" and not cfg.cabinets.root:
-        raise UserError("cabinets.source=partnet needs cabinets.root",
-                        "pass cabinets.root=PATH (the folder holding dataset/<id>/mobility.urdf)")
-    if cfg.cabinets.source in FILE_SOURCES and not cfg.cabinets.root:
+    needs_root = SOURCES[cfg.cabinets.source].root
+    if needs_root and not cfg.cabinets.root:
         raise UserError(f"cabinets.source={cfg.cabinets.source} needs cabinets.root",
-                        f"pass cabinets.root=<a {FILE_SOURCES[cfg.cabinets.source]} file or a folder of them>")
+                        f"pass cabinets.root={needs_root}")
     stretch = list(cfg.cabinets.randomize_scale)
     if stretch[0] > stretch[1]:
         raise UserError(f"bad value for 'cabinets.randomize_scale': {stretch}",

@@ -51,9 +51,9 @@ def tracker(cfg, float_env, robot_env, driver):
     """The robot following `driver` in `float_env` (a `RobotTracker`), moved as the `controller` section says."""
     from decoup.control.sync import RobotTracker
 
-    c, joints = cfg.controller, robot_env.unwrapped.robot_model.qp_joints
+    c, joints = cfg.controller, robot_env.unwrapped.robot.model.qp_joints
     return RobotTracker(float_env, robot_env, driver, c.kind, c.lookahead_k, c.omega1, c.omega2,
-                        locked=[joints.index(j) for j in cfg.robot.locked_joints], track=c.track, base=cfg.robot.base,
+                        locked=[joints.index(j) for j in cfg.robot.locked_joints], track=c.track,
                         lookahead_every=c.lookahead_every)
 
 
@@ -181,7 +181,7 @@ class Rollout:
         if self.tracker is not None:
             record |= self.tracker.log.summary()
         elif self.on_robot:
-            n_base = len(self.acting.robot_model.base_joints)
+            n_base = len(self.acting.robot.model.base_joints)
             record["max_qdot"] = float(np.abs(trace["qdot"][:, n_base:]).max(initial=0.0))
         if self.estimator is not None:
             record |= self.estimator.episode_errors()

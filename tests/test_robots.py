@@ -41,14 +41,26 @@ def test_rest_pose_puts_the_hand_at_the_floating_gripper_start(name):
     assert cm < 0.5 and deg < 1.0, (name, cm, deg)
 
 
+def test_the_runtime_robot_is_built_once_from_its_section():
+    cfg = config.load(["robot=fetch", "robot.arm_vel_limit=2.0"])
+    robot = robots.robot_of(cfg)
+    assert robots.robot_of(config.load(["robot=fetch", "robot.arm_vel_limit=2.0"])) is robot
+    assert robots.model_of(cfg) is robot.model
+    assert robot.base == "diff_drive" and robot.camera_settings == robots.camera_settings(cfg)
+    n_arm = len(robot.model.arm_joints)
+    assert robot.limits.tolist() == list(cfg.robot.base_vel_limit) + [2.0] * n_arm
+    np.testing.assert_array_equal(robot.caps, robot.limits * robots.VEL_CAP_MARGIN)  # the margin, applied once
+    assert robots.robot_of(config.load(["robot=fetch"])) is not robot  # another section, another robot
+
+
 def test_fetch_base_never_slides_sideways_on_its_own_kinematics():
     cfg = config.load(["robot=fetch"])
     assert cfg.robot.base == "diff_drive"  # a real Fetch's: the file's default
-    model = robots.model_of(cfg)
+    robot = robots.robot_of(cfg)
+    model = robot.model
     kin = RobotKinematics(model)
     rest = dict(model.rest)
-    limit = np.r_[np.asarray(cfg.robot.base_vel_limit), np.full(len(model.arm_joints), cfg.robot.arm_vel_limit)]
-    ctrl = WholeBodyController(limit, "qp", base="diff_drive", position_limits=(kin.lower, kin.upper))
+    ctrl = WholeBodyController(robot.limits, "qp", base=robot.base, position_limits=(kin.lower, kin.upper))
     rng = np.random.default_rng(0)
     for _ in range(20):
         q = np.r_[rng.normal(0, 0.5, 2), rng.uniform(-np.pi, np.pi), [rest[j] for j in model.lift_and_arm]]

@@ -33,7 +33,6 @@ from scipy.spatial.transform import Rotation
 from decoup.control.kinematics import RobotKinematics
 from decoup.control.qp import N_BASE, YAW, WholeBodyController, base_motion_share
 from decoup.sim.floating_gripper import DecoupFloatingGripper as FG
-from decoup.sim.robots import VEL_CAP_MARGIN
 
 
 class PolicyDriver:
@@ -204,18 +203,17 @@ class RobotTracker:
 
     def __init__(self, float_env, robot_env, driver, controller: str = "qp", k: int = 10, omega1: float = 20.0,
                  omega2: float = 0.1, locked: list[int] | tuple[int, ...] = (), track: str = "commanded",
-                 base: str = "holonomic", lookahead_every: int = 1):
+                 lookahead_every: int = 1):
         self.fe, self.re = float_env.unwrapped, robot_env.unwrapped
         self.robot_env = robot_env
         self.driver, self.k, self.kind, self.track = driver, k, controller, track
         self.every = lookahead_every
-        self.kin = RobotKinematics(self.re.robot_model)
-        lim = self.re.robot_limits
-        n_arm = len(self.re.robot_model.arm_joints)
-        self.limit = np.r_[np.asarray(lim["base"], dtype=float), np.full(n_arm, float(lim["arm"]))]
+        robot = self.re.robot
+        self.kin = RobotKinematics(robot.model)
+        self.limit = robot.limits
         self.dt = 1.0 / self.re.control_freq
-        self.ctrl = WholeBodyController(self.limit * VEL_CAP_MARGIN, controller, omega1, omega2, locked=locked,
-                                        position_limits=(self.kin.lower, self.kin.upper), dt=self.dt, base=base)
+        self.ctrl = WholeBodyController(robot.caps, controller, omega1, omega2, locked=locked,
+                                        position_limits=(self.kin.lower, self.kin.upper), dt=self.dt, base=robot.base)
 
     def reset(self, seed: int, options: dict):
         obs_r, info = self.robot_env.reset(seed=seed, options=options)

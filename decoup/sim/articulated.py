@@ -42,7 +42,6 @@ from pathlib import Path
 
 import numpy as np
 
-from decoup.config import FILE_SOURCES
 from decoup.errors import UserError
 from decoup.sim import urdf_mjcf
 from decoup.sim.cabinets import MAX_GRASP_WIDTH, REACH_Z, Target
@@ -757,12 +756,21 @@ def _require_format(path: Path, source: str) -> None:
                         f"<{ROOT_TAGS[source]}>)", "point it at a cabinet file of that format")
 
 
+def select(cab_cfg) -> list[ArticulatedCabinet]:
+    """`cabinets.source=mjcf|urdf cabinets.root=PATH`, at `cabinets.scale` (1 when unset)."""
+    scale = cab_cfg.scale if cab_cfg.scale is not None else 1.0
+    return select_files(Path(cab_cfg.root).expanduser(), scale, list(cab_cfg.ids), cab_cfg.source)
+
+
 def select_files(root: Path, scale: float, ids: list[str], source: str = "mjcf") -> list[ArticulatedCabinet]:
     """`cabinets.source=mjcf|urdf`: one file, or every .xml (.urdf) of a folder; ids are the file stems."""
-    files = [root] if root.is_file() else sorted(root.glob(f"*{FILE_SOURCES[source]}")) if root.is_dir() else []
+    from decoup.sources import SOURCES
+
+    suffix = SOURCES[source].suffix
+    files = [root] if root.is_file() else sorted(root.glob(f"*{suffix}")) if root.is_dir() else []
     if not files:
         raise UserError(f"cabinets.root={root} holds no {source.upper()} file",
-                        f"point it at a {FILE_SOURCES[source]} file or a folder of them")
+                        f"point it at a {suffix} file or a folder of them")
     for f in files if root.is_file() else ():
         _require_format(f, source)
     by_id = {f.stem: f for f in files}

@@ -20,15 +20,14 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from omegaconf import OmegaConf
 
-from decoup.config import FILE_SOURCES
 from decoup.errors import UserError
 from decoup.paths import CATALOG_DIR
 from decoup.sim.cabinets import CabinetSpec, cabinet_id, generate, problems
+from decoup.sources import source
 
 CATALOG_VERSION = 1
 N_DEFAULT, N_TRAIN_DEFAULT, N_VAL_DEFAULT = 25, 15, 12
@@ -115,36 +114,25 @@ def catalog_for(cab_cfg) -> Catalog:
     return load_catalog(cab_cfg.catalog)
 
 
-THIRD_PARTY = ("libero", *FILE_SOURCES)  # sources whose cabinets are all test cabinets
 DEFAULT_SET = "default"
 # The cabinet sets a skill is reported on, with the overrides that select each: the default catalog (train, val,
 # test), the out-of-distribution family and LIBERO's cabinets (both test only; LIBERO needs the [libero] extra).
 CABINET_SETS = {DEFAULT_SET: {}, "ood": {"cabinets.catalog": "ood"}, "libero": {"cabinets.source": "libero"}}
 
 
-def _files_select(cab_cfg):
-
-    from decoup.sim import articulated
-
-    scale = cab_cfg.scale if cab_cfg.scale is not None else 1.0
-    return articulated.select_files(Path(cab_cfg.root).expanduser(), scale, list(cab_cfg.ids), cab_cfg.source)
-
-
 def select(cab_cfg) -> list[CabinetSpec]:
-    """The cabinets a run uses: explicit ids, or the configured split (train limited to train_size)."""
-    if cab_cfg.source == "partnet":
-        from decoup.sim import partnet
+    """The cabinets a run uses, from the configured source (decoup/sources.py): explicit ids, or the configured
+    split (train limited to train_size)."""
+    return source(cab_cfg.source).select(cab_cfg)
 
-        return partnet.select(cab_cfg)
-    if cab_cfg.source in THIRD_PARTY and not cab_cfg.ids and cab_cfg.split in ("train", "val"):
-        raise UserError(f"cabinets.source={cab_cfg.source} has no {cab_cfg.split} split: third-party cabinets are "
-                        "test cabinets", "use --split test (they are for reporting only)")
-    if cab_cfg.source == "libero":
-        from decoup.sim import libero
 
-        return libero.select(cab_cfg)
-    if cab_cfg.source in FILE_SOURCES:
-        return _files_select(cab_cfg)
+def sides(cab_cfg) -> dict[str, str]:
+    """Cabinet id -> train | val | test under the configured source, catalog and split id."""
+    return source(cab_cfg.source).sides(cab_cfg)
+
+
+def select_procedural(cab_cfg) -> list[CabinetSpec]:
+    """`cabinets.source=procedural`: the configured catalog's cabinets."""
     cat = catalog_for(cab_cfg)
     if cab_cfg.ids:
         unknown = [i for i in cab_cfg.ids if i not in cat.specs]
@@ -166,14 +154,7 @@ def select(cab_cfg) -> list[CabinetSpec]:
     return [cat.specs[i] for i in ids]
 
 
-def sides(cab_cfg) -> dict[str, str]:
-    """Cabinet id -> train | val | test under the configured source, catalog and split id."""
-    if cab_cfg.source == "partnet":
-        from decoup.sim import partnet
-
-        return partnet.sides(cab_cfg)
-    if cab_cfg.source in THIRD_PARTY:
-        return {s.id: "test" for s in select(OmegaConf.merge(cab_cfg, {"split": "test", "ids": []}))}
+def procedural_sides(cab_cfg) -> dict[str, str]:
     return catalog_for(cab_cfg).sides(cab_cfg.split_id)
 
 
@@ -195,8 +176,6 @@ def require_train(cab_cfg, ids, stage: str, fix: str) -> None:
 def training_data(art, stage: str, key: str) -> list[str]:
     """The cabinet ids a dataset artifact was recorded on, refusing one that holds val or test cabinets (judged by
     the catalog and split the dataset was recorded under)."""
-    from omegaconf import OmegaConf
-
     ids = art.manifest.get("cabinets")
     if ids is None:
         raise UserError(f"dataset {art.id} does not record its cabinets", "collect it again with this decoup")

@@ -40,7 +40,7 @@ from mani_skill.utils.structs.types import SimConfig
 from decoup.sim import floating_gripper as fg
 from decoup.sim.cabinets import CabinetSpec
 from decoup.sim.floating_gripper import HAND_REST_IN_BASE
-from decoup.sim.robots import ROBOT_COLLISION_BIT, RobotModel
+from decoup.sim.robots import ROBOT_COLLISION_BIT, Robot
 from decoup.sim.state import LAYOUT, robot_layout
 
 ENV_ID = "DecoupDrawer-v1"
@@ -80,13 +80,13 @@ def box_signed_distance(p: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
 
 @register_env(ENV_ID, max_episode_steps=MAX_EPISODE_STEPS)
 class DecoupDrawerEnv(BaseEnv):
-    FLOATING = fg.DecoupFloatingGripper.uid  # any other uid is the robot of `robot_model`
+    FLOATING = fg.DecoupFloatingGripper.uid  # any other uid is `robot`'s
     SUPPORTED_REWARD_MODES = ("dense", "normalized_dense", "sparse", "none")
 
     def __init__(self, *args, cabinets: list[CabinetSpec] | None = None, robot_uids="decoup_floating_gripper",
                  open_extent: float = 0.9, reconfiguration_freq=None, num_envs: int = 1,
-                 camera: dict, robot_limits: dict, floating_drive: tuple[float, float],
-                 robot_model: RobotModel | None = None, scale_range: tuple[float, float] = (1.0, 1.0), **kwargs):
+                 camera: dict, floating_drive: tuple[float, float],
+                 robot: Robot | None = None, scale_range: tuple[float, float] = (1.0, 1.0), **kwargs):
         if not cabinets:
             from decoup.sim.catalog import load_catalog
 
@@ -94,13 +94,12 @@ class DecoupDrawerEnv(BaseEnv):
             cabinets = [cat.specs[i] for i in cat.splits[0]["train"]]
         self.cabinet_specs = list(cabinets)
         self.open_extent = open_extent
-        self.camera_cfg = dict(camera)  # the robot section of the configuration (decoup/sim/env.py passes it)
-        self.robot_limits = dict(robot_limits)
+        self.camera_cfg = dict(camera)  # the body cameras' settings (robots.camera_settings)
         self.floating_drive = tuple(float(v) for v in floating_drive)
-        self.robot_model = robot_model
+        self.robot = robot
         self.scale_range = tuple(float(v) for v in scale_range)
         self._stage_reward = torch.tensor(STAGE_REWARD)
-        self.state_layout = LAYOUT if robot_uids == self.FLOATING else robot_layout(robot_model.dof)
+        self.state_layout = LAYOUT if robot_uids == self.FLOATING else robot_layout(robot.model.dof)
         if reconfiguration_freq is None:
             reconfiguration_freq = 1 if num_envs == 1 else 0  # CPU: a new cabinet every episode
         super().__init__(*args, robot_uids=robot_uids, reconfiguration_freq=reconfiguration_freq,
@@ -139,7 +138,7 @@ class DecoupDrawerEnv(BaseEnv):
             return type("DecoupFloatingGripperWorld", (fg.DecoupFloatingGripper,),
                         dict(drive=self.floating_drive, urdf_path=str(urdf)))
 
-        return agent_class(self.robot_model, self.camera_cfg, self.robot_limits["base"], self.robot_limits["arm"])
+        return agent_class(self.robot)
 
     def _load_agent(self, options: dict):
         if not hasattr(self, "_agent_cls"):

@@ -31,23 +31,20 @@ def make_env(cfg, *, agent: str = FLOATING, obs_mode: str = "state", cabinets=No
     from decoup.sim import catalog
     from decoup.sim.drawer_env import ENV_ID
     from decoup.sim.floating_gripper import DecoupFloatingGripper
-    from decoup.sim.robots import model_of
+    from decoup.sim.robots import camera_settings, robot_of
 
     register()
     specs = cabinets if cabinets is not None else catalog.select(cfg.cabinets)
-    cam = cfg.robot.camera
-    model = None if agent == FLOATING else model_of(cfg)
-    if model is not None and agent != model.name:
-        raise ValueError(f"agent {agent!r} is not the configured robot {model.name!r}")
+    robot = None if agent == FLOATING else robot_of(cfg)
+    if robot is not None and agent != robot.model.name:
+        raise ValueError(f"agent {agent!r} is not the configured robot {robot.model.name!r}")
     args = dict(
-        cabinets=specs, robot_uids=DecoupFloatingGripper.uid if model is None else model.uid, robot_model=model,
+        cabinets=specs, robot_uids=DecoupFloatingGripper.uid if robot is None else robot.model.uid, robot=robot,
         obs_mode=obs_mode, reward_mode=cfg.sim.reward_mode,
         control_mode="pd_joint_vel", render_mode=render_mode, num_envs=num_envs or cfg.sim.num_envs,
         sim_backend=cfg.sim.backend, render_backend=render_device_for(cfg.sim.render_backend),
         open_extent=cfg.sim.open_extent, max_episode_steps=cfg.sim.max_episode_steps,
-        camera=dict(width=cam.width, height=cam.height, fov_deg=cam.fov_deg, shader=cam.shader,
-                    position=list(cam.position), draw_robot=cam.draw_robot),
-        robot_limits=dict(base=list(cfg.robot.base_vel_limit), arm=cfg.robot.arm_vel_limit),
+        camera=camera_settings(cfg) if robot is None else robot.camera_settings,
         floating_drive=tuple(floating_drive or cfg.rl.floating_drive),
         scale_range=tuple(cfg.cabinets.randomize_scale))
     return gym.make(ENV_ID, **(args | kwargs))

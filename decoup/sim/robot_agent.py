@@ -9,25 +9,24 @@ from mani_skill.agents.base_agent import BaseAgent
 from mani_skill.agents.controllers import PDJointPosControllerConfig, PDJointVelControllerConfig
 
 from decoup.sim.floating_gripper import FINGER_LIMITS, finger_state
-from decoup.sim.robots import ROBOT_COLLISION_BIT, VEL_CAP_MARGIN, RobotModel, body_camera_configs, drawn_urdf
+from decoup.sim.robots import ROBOT_COLLISION_BIT, Robot, RobotModel, body_camera_configs, drawn_urdf
 
 HELD_STIFFNESS, HELD_DAMPING = 1e4, 1e3  # joints outside the QP (a head) stay where the rest pose puts them
 
 
 class DecoupRobot(BaseAgent):
     # Each world's subclass sets these (agent_class, below).
+    spec: Robot
     model: RobotModel
-    base_vel_limit: tuple[float, ...]
-    arm_vel_limit: float
     camera: dict
 
     @property
     def _controller_configs(self):
         m = self.model
-        base = PDJointVelControllerConfig(list(m.base_joints), lower=[-v for v in self.base_vel_limit],
-                                          upper=list(self.base_vel_limit), damping=2e4, force_limit=1e5,
-                                          normalize_action=True)
-        arm = PDJointVelControllerConfig(list(m.arm_joints), lower=-self.arm_vel_limit, upper=self.arm_vel_limit,
+        base_lim, arm_lim = list(self.spec.base_vel_limit), self.spec.arm_vel_limit
+        base = PDJointVelControllerConfig(list(m.base_joints), lower=[-v for v in base_lim], upper=base_lim,
+                                          damping=2e4, force_limit=1e5, normalize_action=True)
+        arm = PDJointVelControllerConfig(list(m.arm_joints), lower=-arm_lim, upper=arm_lim,
                                          damping=500.0, force_limit=200.0, normalize_action=True)
         lo, hi = (float(x) for x in m.finger_position(FINGER_LIMITS))
         fingers = PDJointPosControllerConfig(list(m.finger_joints), lower=lo, upper=hi, stiffness=1e3, damping=1e2,
@@ -53,10 +52,9 @@ class DecoupRobot(BaseAgent):
         self.pad_points_local = torch.as_tensor(m.pad_points(), dtype=torch.float32)
         # The joints' physical velocity limits (PhysX maxJointVelocity, default 100): like a real arm's, they hold
         # even when a contact (grasping, pulling) kicks a joint past its drive's target.
-        limits = dict(zip(m.base_joints, self.base_vel_limit)) | {j: self.arm_vel_limit for j in m.arm_joints}
-        for name, v in limits.items():
+        for name, cap in zip(m.qp_joints, self.spec.caps):
             for joint in self.robot.joints_map[name]._objs:
-                joint.set_max_velocity(float(v) * VEL_CAP_MARGIN)
+                joint.set_max_velocity(float(cap))
         for name, value in m.held_joints:
             for joint in self.robot.joints_map[name]._objs:
                 joint.set_drive_properties(HELD_STIFFNESS, HELD_DAMPING)
@@ -117,13 +115,13 @@ class DecoupRobot(BaseAgent):
         return [int(link.per_scene_id[0]) for link in self.robot.links]
 
 
-def agent_class(model: RobotModel, camera: dict, base_vel_limit, arm_vel_limit: float):
-    """The agent class of one robot in one world (ManiSkill builds agents from a class): DecoupRobot with this
-    world's settings as class attributes."""
+def agent_class(robot: Robot):
+    """The agent class of one robot in one world (ManiSkill builds agents from a class): DecoupRobot with the
+    robot as class attributes."""
+    model, camera = robot.model, robot.camera_settings
     fingers = {link: dict(material="gripper", patch_radius=0.1, min_patch_radius=0.1) for link in model.finger_links}
     return type(f"DecoupRobot_{model.name}", (DecoupRobot,), dict(
-        uid=model.uid, urdf_path=str(drawn_urdf(model.urdf_path(), camera["draw_robot"])), model=model,
-        camera=dict(camera),
-        base_vel_limit=tuple(base_vel_limit), arm_vel_limit=float(arm_vel_limit),
+        uid=model.uid, urdf_path=str(drawn_urdf(model.urdf_path(), camera["draw_robot"])), spec=robot, model=model,
+        camera=camera,
         urdf_config=dict(_materials=dict(gripper=dict(static_friction=2.0, dynamic_friction=2.0, restitution=0.0)),
                          link=fingers)))

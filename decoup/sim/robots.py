@@ -33,13 +33,14 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from decoup.errors import UserError
 
 ROBOT_COLLISION_BIT = 30  # shared with the ground only: the robot does not touch the floor, but does the cabinet
 # PhysX enforces a joint's velocity cap closely, not exactly: the kick of an impact (the hand hitting a handle at
-# speed) has passed it for one step by a few per cent. The caps sit 5% inside the configured limits, and the QP
-# bounds its commands there too (`control.sync`), so measured joint speeds stay under the limits.
+# speed) has passed it for one step by a few per cent. The caps (`Robot.caps`) sit 5% inside the configured limits,
+# and the QP bounds its commands there too, so measured joint speeds stay under the limits.
 VEL_CAP_MARGIN = 0.95
 # Three cameras on the base (robot.camera.position), looking forward and down, yawed -40 / 0 / +40 degrees.
 CAMERA_PITCH, CAMERA_YAWS = 0.45, (-0.7, 0.0, 0.7)
@@ -210,8 +211,59 @@ def _joint_and_link_names(urdf: Path) -> tuple[frozenset[str], frozenset[str]]:
     return names("joint"), names("link")
 
 
+@dataclass(frozen=True)
+class Robot:
+    """A robot as a world and the tracker use it, built once from the robot section (`robot_of`): its model, the
+    velocity limits of the base group and the arm, how its base moves, and its body cameras."""
+    model: RobotModel
+    base_vel_limit: tuple[float, ...]  # x, y (m/s), yaw (rad/s), lift (m/s)
+    arm_vel_limit: float  # rad/s, every arm joint
+    base: str  # holonomic | diff_drive
+    camera: tuple[tuple[str, object], ...]  # the cameras' settings (camera_settings), as items
+
+    @property
+    def limits(self) -> np.ndarray:
+        """The configured velocity limit of each QP joint (base group, then arm)."""
+        return np.r_[np.asarray(self.base_vel_limit, dtype=float),
+                     np.full(len(self.model.arm_joints), float(self.arm_vel_limit))]
+
+    @property
+    def caps(self) -> np.ndarray:
+        """The velocity each QP joint is held to: the physical caps of the robot's joints and the QP's bounds."""
+        return self.limits * VEL_CAP_MARGIN
+
+    @property
+    def camera_settings(self) -> dict:
+        return dict(self.camera)
+
+
+def camera_settings(cfg) -> dict:
+    """The body cameras' settings (`robot.camera`): the robot's, and the floating gripper's rig that stands in for
+    them (ee-v)."""
+    cam = cfg.robot.camera
+    return dict(width=int(cam.width), height=int(cam.height), fov_deg=float(cam.fov_deg), shader=str(cam.shader),
+                position=tuple(float(v) for v in cam.position), draw_robot=str(cam.draw_robot))
+
+
+def robot_of(cfg) -> Robot:
+    """The configured robot, built once per process for each robot section (every world and the config's
+    validation ask for it)."""
+    from decoup import paths
+
+    return _robot(OmegaConf.to_yaml(cfg.robot, resolve=True), str(paths.CONF_DIR), _REST_OPTIONAL.get())
+
+
+@lru_cache(maxsize=8)
+def _robot(robot_yaml: str, conf_dir: str, rest_optional: bool) -> Robot:
+    del conf_dir, rest_optional  # part of the cache key: they change what the same text builds
+    r = OmegaConf.create(robot_yaml)
+    return Robot(model=RobotModel.from_config(r), base_vel_limit=tuple(float(v) for v in r.base_vel_limit),
+                 arm_vel_limit=float(r.arm_vel_limit), base=str(r.base),
+                 camera=tuple(camera_settings(OmegaConf.create({"robot": r})).items()))
+
+
 def model_of(cfg) -> RobotModel:
-    return RobotModel.from_config(cfg.robot)
+    return robot_of(cfg).model
 
 
 # ---- URDF files -----------------------------------------------------------------------------------------------

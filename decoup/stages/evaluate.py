@@ -226,7 +226,7 @@ class Recorder(Hook):
         r = ev.rollout
         meta = dict(variant=ev.variant, seed=s, episode=i, reset_seed=seed, cabinet=ev.specs[ci].id,
                     split=ev.cfg.cabinets.split, controller=ev.cfg.controller.kind if r.tracker else None)
-        joints = list(r.acting.robot_model.qp_joints) if r.on_robot else None
+        joints = list(r.acting.robot.model.qp_joints) if r.on_robot else None
         self.rec = EpisodeRecording(stem, meta, joint_names=joints)
 
     def after_step(self, rollout, t: int, out) -> None:

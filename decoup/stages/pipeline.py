@@ -44,6 +44,7 @@ from decoup import variants as variant_registry
 from decoup.artifacts import DATASET, IL_POLICY, POLICY, RESULTS, VISION, ArtifactStore, write_json_atomic
 from decoup.errors import UserError
 from decoup.sim import catalog
+from decoup.sources import source
 from decoup.stages import collect, train_rl
 from decoup.stages.collect import COLLECT_KEYS
 from decoup.stages.train_rl import ROBOT_TRAINING_KEYS, TRAINING_KEYS
@@ -132,8 +133,9 @@ def grid_points(cfg) -> list[dict]:
 
 
 def columns(cfg, console: Console | None = None) -> list[tuple[str, dict]]:
-    """(name, overrides) of each column: its split, cabinets and episodes. LIBERO is left out, with a note, when its
-    extra is not installed; any other set that cannot be loaded is an error (raised by `check`)."""
+    """(name, overrides) of each column: its split, cabinets and episodes. A set whose source reads an optional
+    extra that is not installed (LIBERO's) is left out, with a note; any other set that cannot be loaded is an
+    error (raised by `check`)."""
     out = []
     for name in cfg.pipeline.columns:
         s = cfg.pipeline.sets[name]
@@ -142,11 +144,9 @@ def columns(cfg, console: Console | None = None) -> list[tuple[str, dict]]:
             over["eval.episodes"] = s.episodes
         if s.seeds:
             over["eval.seeds"] = list(s.seeds)
-        if over.get("cabinets.source") == "libero":
-            from decoup.sim import libero
-
+        if "cabinets.source" in over:
             try:
-                libero.asset_dir()
+                source(over["cabinets.source"]).require_installed()
             except UserError as exc:
                 if console is not None:
                     console.print(f"[pipeline] {name}: skipped ({exc.cause}; {exc.fix})", markup=False)
