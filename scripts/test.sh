@@ -3,4 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-exec .venv/bin/python -m pytest "$@"
+# One pytest worker per core (pytest-xdist), a test file's tests on one worker, so that its module fixtures are
+# built once; "-n 0" among the arguments runs everything in this process.
+exec .venv/bin/python -m pytest -n auto --dist loadfile "$@"
