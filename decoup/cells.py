@@ -10,7 +10,17 @@ import functools
 from decoup import config
 from decoup.artifacts import DATASET, IL_POLICY, POLICY, VISION, ArtifactStore
 from decoup.sim.catalog import CABINET_SETS
-from decoup.variants import IL_VARIANTS, ON_ROBOT, TRACKED, TRUE_STATE_SKILL, VARIANTS, VISION_VARIANTS
+from decoup.variants import (
+    IL_VARIANTS,
+    ON_ROBOT,
+    SAC_ROBOT,
+    TRACKED,
+    TRUE_STATE_SKILL,
+    VARIANTS,
+    VISION_VARIANTS,
+    identify,
+    training_of,
+)
 
 
 # The configuration a trained artifact's training read: the sections of train-rl (SAC-robot's with the controller,
@@ -102,8 +112,43 @@ def trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, i
         sac_robot = art.manifest.get("agent", "floating_gripper") != "floating_gripper"
         sections = training_sections("sac-robot" if sac_robot else "skill")
         robot = cfg.get("robot", {}).get("name") if sac_robot else None
-    off = training_off(cfg, defaults(robot, preset=recipe or None), sections)
+    default = defaults(robot, preset=recipe or None)
+    if sac_robot:  # the variant's own training settings are its recipe (sac-robot: no demonstrations)
+        default = with_settings(default, dict(sac_robot_variant(cfg).training))
+    off = training_off(cfg, default, sections)
     return int(cfg["seed"]), recipe, int(cabinets["train_size"]), int(cabinets["split_id"]), off
+
+
+def sac_robot_variant(policy_cfg: dict):
+    """Which SAC-robot variant a SAC-robot policy is, by the configuration it trained with."""
+    return identify("robot", "truth", SAC_ROBOT, training=training_of(policy_cfg.get("rl", {})))
+
+
+@functools.lru_cache(maxsize=4096)
+def policy_variant(store: ArtifactStore, ref: str) -> str | None:
+    """The SAC-robot variant of a policy artifact (None: a skill, or not in `store`): what a result recorded before
+    the two SAC-robot variants were told apart is."""
+    try:
+        art = store.resolve(POLICY, ref, verify=False)
+    except Exception:  # noqa: BLE001 - a policy elsewhere (given by path): keep the record's name
+        return None
+    if art.manifest.get("agent", "floating_gripper") == "floating_gripper":
+        return None
+    return sac_robot_variant(art.manifest["config"]).name
+
+
+def with_settings(cfg: dict, settings: dict) -> dict:
+    """A copy of a nested configuration with dotted keys set."""
+    import copy
+
+    out = copy.deepcopy(cfg)
+    for key, value in settings.items():
+        node = out
+        *head, last = key.split(".")
+        for part in head:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return out
 
 
 # Evaluation settings that define an experiment when off their default, and the variants that read them. Every key

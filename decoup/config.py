@@ -341,7 +341,7 @@ class PipelineConfig:
     """`decoup pipeline`: an experiment's cells (variants x columns x trainings [x robots]), each step skipped when
     it is up to date. The experiment files (conf/experiment/) set these keys."""
 
-    variants: list[str] = field(default_factory=lambda: ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot"])
+    variants: list[str] = field(default_factory=lambda: ["ee-s", "robot-s", "ee-v", "robot-v", "sac-robot+demos"])
     columns: list[str] = option(factory=lambda: ["train", "test", "ood", "libero"],
                                 help="the cabinet sets each variant is evaluated on (names in pipeline.sets)")
     sets: dict[str, CabinetSetConfig] = field(default_factory=_cabinet_sets)

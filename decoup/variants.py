@@ -19,6 +19,12 @@ class Variant:
     state: str  # "truth": the simulator's object state; "vision": the PointNet ensembles'
     policy: str  # SKILL | SAC_ROBOT | IL
     algo: str = ""  # IL: train-il's il.algo
+    # Training settings that make the variant, over its recipe's (SAC-robot as the paper ran it: no demonstrations)
+    training: tuple[tuple[str, object], ...] = ()
+
+    def trained_as(self, training: dict) -> bool:
+        """Whether a policy trained with `training` (dotted keys: its values) is this variant's."""
+        return all(training.get(k) == v for k, v in self.training)
 
     @property
     def tracked(self) -> bool:
@@ -48,7 +54,10 @@ REGISTRY: dict[str, Variant] = {v.name: v for v in (
     Variant("robot-s", "robot", "truth", SKILL),
     Variant("ee-v", "ee", "vision", SKILL),
     Variant("robot-v", "robot", "vision", SKILL),
-    Variant("sac-robot", "robot", "truth", SAC_ROBOT),
+    # SAC on the robot: as the paper ran it (no demonstrations), and with the recipe's oracle demonstrations
+    # performed by the robot through the whole-body QP (a stronger baseline, the recipe's own SAC).
+    Variant("sac-robot", "robot", "truth", SAC_ROBOT, training=(("rl.demo_episodes", 0),)),
+    Variant("sac-robot+demos", "robot", "truth", SAC_ROBOT),
     Variant("bc-robot", "robot", "truth", IL, "bc"),
     Variant("bcq-robot", "robot", "truth", IL, "bcq"),
 )}
@@ -58,12 +67,14 @@ def get(name: str) -> Variant:
     return REGISTRY[name]
 
 
-def identify(body: str, state: str, policy: str, algo: str = "") -> Variant:
+def identify(body: str, state: str, policy: str, algo: str = "", training: dict | None = None) -> Variant:
     """The variant an evaluation is, from what it ran: its body and state source (eval.agent, eval.state), what
-    acted, and for IL the algorithm."""
+    acted, for IL the algorithm, and for SAC-robot the policy's training settings (dotted keys; the first variant
+    whose `training` they satisfy)."""
     for v in REGISTRY.values():
         if v.policy == policy and (v.algo == algo if policy == IL else
-                                   v.state == state and (policy == SAC_ROBOT or v.body == body)):
+                                   v.state == state and (policy == SAC_ROBOT and v.trained_as(training or {})
+                                                         or policy == SKILL and v.body == body)):
             return v
     raise KeyError(f"no variant acts with {policy} {algo} on {body} from {state}")
 
@@ -74,3 +85,9 @@ VISION_VARIANTS = tuple(n for n, v in REGISTRY.items() if v.vision)
 TRUE_STATE_SKILL = tuple(n for n, v in REGISTRY.items() if v.policy == SKILL and not v.vision)
 IL_VARIANTS = tuple(n for n, v in REGISTRY.items() if v.policy == IL)
 ON_ROBOT = tuple(n for n, v in REGISTRY.items() if v.on_robot)
+SAC_ROBOT_VARIANTS = tuple(n for n, v in REGISTRY.items() if v.policy == SAC_ROBOT)
+
+
+def training_of(rl: dict) -> dict:
+    """The dotted training settings `identify` reads, from a policy's rl section."""
+    return {f"rl.{k}": rl.get(k) for k in {k.split(".", 1)[1] for v in REGISTRY.values() for k, _ in v.training}}

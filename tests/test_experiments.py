@@ -1,6 +1,7 @@
 """Experiments are files: each shipped one plans its cells (variants x columns x trainings [x robots, grid]), every
 step after the steps it needs; a bad experiment is one line; a step's SLURM job is what submitit would submit."""
 
+import sys
 
 import pytest
 
@@ -60,20 +61,35 @@ def test_the_steps_with_the_longest_chain_after_them_start_first():
     # the main job: the collections (-> vision -> its evaluations) before the trainings (-> their evaluations), the
     # trainings in graph order (the skill first), the evaluations last
     order = [s.name for s in pipeline.by_chain(pipeline.graph(config.load([])))]
-    assert order[:5] == ["collect", "collect (val cabinets)", "train-rl", "train-rl (SAC-robot)", "train-vision"]
+    assert order[:5] == ["collect", "collect (val cabinets)", "train-rl", "train-rl (sac-robot+demos)", "train-vision"]
     assert all(name.startswith("eval ") for name in order[5:])
 
 
-def test_table_i_runs_three_trainings_of_the_skill_and_of_sac_robot_and_one_vision_artifact():
+def test_table_i_runs_three_trainings_of_the_skill_and_of_each_sac_robot_and_one_vision_artifact():
     steps = pipeline.graph(config.load(["experiment=table_i"]))
     trainings = [s for s in steps if s.module == "train_rl"]
-    assert sorted((s.overrides["rl.agent"], s.overrides["seed"]) for s in trainings) == \
-        [("floating_gripper", 0), ("floating_gripper", 1), ("floating_gripper", 2),
-         ("mobile_panda", 0), ("mobile_panda", 1), ("mobile_panda", 2)]
+    demos = lambda s: str(s.overrides.get("rl.demo_episodes", "recipe"))  # noqa: E731
+    assert sorted((s.overrides["rl.agent"], demos(s), s.overrides["seed"]) for s in trainings) == \
+        [("floating_gripper", "recipe", 0), ("floating_gripper", "recipe", 1), ("floating_gripper", "recipe", 2),
+         *[("mobile_panda", "0", k) for k in range(3)], *[("mobile_panda", "recipe", k) for k in range(3)]]
+    for s in steps:  # each SAC-robot variant's evaluations read its own trainings
+        if s.cell and s.cell["variant"].startswith("sac-robot"):
+            assert s.overrides["eval.policy"].name.startswith(f"train-rl ({s.cell['variant']}")
     assert [s.name for s in steps if s.module == "train_vision"] == ["train-vision"]
     train = [s for s in steps if s.cell and s.cell["column"] == "train"]
     assert {s.overrides["cabinets.split"] for s in train} == {"train"}
     assert {s.overrides["eval.episodes"] for s in train} == {15}
+
+
+def test_a_recipe_without_demonstrations_has_one_sac_robot(capsys):
+    from rich.console import Console
+
+    cfg = config.load(["experiment=table_i", "preset=paper"])
+    steps = pipeline.graph(cfg, Console(file=sys.stdout, width=200))
+    assert "sac-robot+demos: this recipe's SAC-robot has rl.demo_episodes=0, so it is sac-robot" in \
+        capsys.readouterr().out
+    assert {s.cell["variant"] for s in steps if s.cell} >= {"sac-robot"}
+    assert not [s for s in steps if s.cell and s.cell["variant"] == "sac-robot+demos"]
 
 
 def test_one_skill_serves_every_robot_and_each_robot_has_its_own_ensembles():

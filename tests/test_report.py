@@ -87,7 +87,8 @@ def store(tmp_path):
     skill5 = _policy(s, "floating_gripper", train_size=5)
     skill_split1 = _policy(s, "floating_gripper", split_id=1)
     skill = _policy(s, "floating_gripper", [0.1, 0.5, 0.8], run_id="p1-new")  # the newest: Fig. 4's curve
-    sac_policy = _policy(s, "mobile_panda", [0.0, 0.0, 0.1])
+    sac_policy = _policy(s, "mobile_panda", [0.0, 0.0, 0.1], rl=dict(demo_episodes=0))  # the paper's pure SAC
+    sac_demos = _policy(s, "mobile_panda", [0.0, 0.3, 0.6])  # the recipe's SAC: its oracle demonstrations
     ids = dict(
         stale=_results(s, "ee-s", "test", [0.1, 0.1], [190, 190], run_id="r0-stale", skill=skill),  # superseded below
         ee_train=_results(s, "ee-s", "train", [0.9, 0.8], [70, 80], skill=skill, episodes=10),
@@ -109,6 +110,8 @@ def store(tmp_path):
         robot_locked=_results(s, "robot-s", "test", [0.4], [130], controller="qp", locked=["right_panda_joint4"],
                               skill=skill, episodes=10),
         sac=_results(s, "sac-robot", "test", [0.0, 0.1], [200, 195], traces=True, skill=sac_policy, episodes=10),
+        # recorded as "sac-robot" before the two were told apart: its policy's demonstrations make it +demos
+        sac_demos=_results(s, "sac-robot", "test", [0.3, 0.5], [150, 140], skill=sac_demos, episodes=10),
         oracle=_results(s, "robot-s", "test", [1.0], [60], controller="qp", episodes=10),
         old_policy=old_policy, policy=skill, sac_policy=sac_policy,
     )
@@ -148,7 +151,10 @@ def test_report_tables_figures_and_provenance(store, capsys):
     assert "| variant | recipe | train success | test success | ood success | libero success |" in table_i
     assert "| robot-s | quick | 0.60 [0.31, 0.83] | 0.50 [0.24, 0.76] | — | — | 90.0 | 120.0 | " \
            "1 x 10 / 1 x 10 / — / — |" in table_i
-    assert "| sac-robot | quick | — | 0.05 [0.01, 0.24] | — | — | — | 197.5 ± 31.8 | — / 1 x 20 / — / — |" in table_i
+    assert "| sac-robot | quick | — | 0.05 [0.01, 0.24] | — | — | — | 197.5 ± 31.8 | — / 1 x 20 / — / — | " \
+           "0.08 / 0.03 |" in table_i  # beside the paper's pure SAC-robot
+    assert "| sac-robot+demos | quick | — | 0.40 [0.22, 0.61] | — | — | — | 145.0 ± 63.5 | — / 1 x 20 / — / — | " \
+           "— | — |" in table_i  # no paper figure: the paper's SAC-robot had no demonstrations
     assert table_i.count("| robot-s |") == 1  # the ik, locked-joint and oracle runs go elsewhere
     assert "1.00" not in table_i  # the oracle's result never reaches Table I
     assert ids["stale"] not in text and "0.10" not in table_i  # the newer ee-s test run superseded it
@@ -168,7 +174,7 @@ def test_report_tables_figures_and_provenance(store, capsys):
             im.verify()
     provenance = _section(text, "Provenance")
     for key in ("ee_train", "ee_test", "ee_test5", "split1", "robot_test", "robot_ik", "robot_locked", "sac", "policy",
-                "sac_policy", "oracle"):
+                "sac_policy", "sac_demos", "oracle"):
         assert f"`{ids[key]}`" in provenance, key
     assert ids["old_policy"] not in text
     assert f"decoup report outputs_dir={s.root}" in text

@@ -153,7 +153,7 @@ def test_sac_robot_baseline_trains_and_is_evaluated_directly(tmp_path):
     ev = run_cli("eval", "preset=smoke", "--agent", "robot", f"outputs_dir={tmp_path}")
     assert ev.returncode == 0, ev.stderr[-3000:]
     res = ArtifactStore(tmp_path).resolve("results")
-    assert res.manifest["variant"] == "sac-robot" and res.manifest["parents"]["policy"] == art.id
+    assert res.manifest["variant"] == "sac-robot+demos" and res.manifest["parents"]["policy"] == art.id
     # A policy given by path from another outputs directory: the results land there, the lineage names it.
     other = tmp_path / "other"
     ev = run_cli("eval", "preset=smoke", "--agent", "robot", "--policy", str(art.path), "eval.episodes=1",

@@ -1,6 +1,8 @@
 """The variant registry: every variant's name is what `identify` finds from what its evaluation ran, and the
 pipeline's eval settings for it select that same variant."""
 
+from types import SimpleNamespace
+
 import pytest
 
 from decoup import config, variants
@@ -10,10 +12,19 @@ from decoup.stages.evaluate import variant_name
 @pytest.mark.parametrize("name", variants.VARIANTS)
 def test_every_variant_is_identified_from_what_it_runs(name):
     v = variants.get(name)
-    assert variants.identify(v.body, v.state, v.policy, v.algo) is v
+    trained = config.load([f"{k}={val}" for k, val in v.training]).rl  # the recipe with the variant's settings
+    assert variants.identify(v.body, v.state, v.policy, v.algo, variants.training_of(trained)) is v
     cfg = config.load([f"{k}={val}" for k, val in v.eval_overrides().items()])
     policy_agent = cfg.robot.name if v.policy == variants.SAC_ROBOT else "floating_gripper"
-    assert variant_name(cfg, policy_agent, v.algo or None) == name
+    pol = SimpleNamespace(algo=v.algo, rl=dict(trained)) if v.algo else SimpleNamespace(rl=dict(trained))
+    assert variant_name(cfg, policy_agent, pol) == name
+
+
+def test_sac_robot_is_told_apart_by_its_demonstrations():
+    sac = lambda n: variants.identify("robot", "truth", variants.SAC_ROBOT, training={"rl.demo_episodes": n})  # noqa: E731
+    assert sac(0).name == "sac-robot"  # the paper's pure SAC
+    assert sac(100).name == sac(7).name == "sac-robot+demos"
+    assert set(variants.SAC_ROBOT_VARIANTS) == {"sac-robot", "sac-robot+demos"}
 
 
 def test_the_derived_lists_agree_with_the_records():

@@ -14,7 +14,7 @@ SCHEMA_VERSION = 1
 
 
 class Policy:
-    def __init__(self, payload: dict, drive, device="cpu"):
+    def __init__(self, payload: dict, drive, device="cpu", rl: dict | None = None):
         self.meta = {k: v for k, v in payload.items() if k != "actor"}
         self.actor = make_actor(payload["obs_dim"], payload["act_dim"], payload["hidden"], device,
                                 features=payload.get("features", False))
@@ -23,6 +23,7 @@ class Policy:
         self._net = self.actor.module[0].module  # observation -> (loc, scale)
         self.device = device
         self.drive = tuple(float(v) for v in drive)  # the floating gripper's virtual-joint drive it trained with
+        self.rl = dict(rl or {})  # the rl section it was trained with (which SAC-robot variant it is)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
@@ -43,4 +44,5 @@ class Policy:
 def load(store: ArtifactStore, ref: str = "latest", layout: str | None = None, device="cpu") -> Policy:
     art = store.resolve(KIND, ref, schema_version=SCHEMA_VERSION,
                         expect={"state_layout": layout} if layout else None)
-    return Policy(art.torch_load("policy.pt"), tuple(art.manifest["config"]["rl"]["floating_drive"]), device)
+    rl = art.manifest["config"]["rl"]
+    return Policy(art.torch_load("policy.pt"), tuple(rl["floating_drive"]), device, rl=rl)

@@ -94,9 +94,12 @@ def _load_policy(cfg, store):
     return pol, art.id, agent
 
 
-def variant_name(cfg, policy_agent: str, il_algo: str | None = None) -> str:
+def variant_name(cfg, policy_agent: str, pol=None) -> str:
+    """The variant an evaluation of `pol` (a skill, a SAC-robot or an IL policy; None: the oracle) is."""
+    il_algo = getattr(pol, "algo", None)
     acting = variants.IL if il_algo else variants.SAC_ROBOT if policy_agent != FLOATING else variants.SKILL
-    return variants.identify(cfg.eval.agent, cfg.eval.state, acting, il_algo or "").name
+    training = variants.training_of(getattr(pol, "rl", {}))
+    return variants.identify(cfg.eval.agent, cfg.eval.state, acting, il_algo or "", training).name
 
 
 STEP_BYTES = 128  # a robot episode's trace per step: joint velocities and the hand's position, compressed
@@ -145,7 +148,7 @@ def check(cfg, store: ArtifactStore | None = None) -> tuple[str, str]:
             raise UserError("the oracle reads the simulator, not the state: state=vision needs a policy",
                             "pass --policy latest (a train-rl artifact)")
         vision_artifact.resolve(store, cfg.eval.vision)
-    return variant_name(cfg, agent, getattr(pol, "algo", None)), ref
+    return variant_name(cfg, agent, pol), ref
 
 
 def check_unseen(cfg, store, upstream: dict[str, str]) -> None:
@@ -197,7 +200,7 @@ class Evaluator:
             estimator = vision_artifact.estimator(store, cfg.eval.vision, cfg.eval.open_margin)
         self.rollout = Rollout(cfg, self.specs, pol, body, obs_mode=obs_mode, estimator=estimator,
                                handle=(list(cfg.eval.handle_offset), cfg.eval.handle_noise))
-        self.variant = variant_name(cfg, agent, getattr(pol, "algo", None))
+        self.variant = variant_name(cfg, agent, pol)
 
     def __call__(self, job: tuple[int, int]) -> tuple[dict, dict]:
         return self.episode(*job)

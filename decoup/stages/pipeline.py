@@ -168,11 +168,29 @@ def _named(head: str, *parts) -> str:
     return f"{head} ({', '.join(shown)})" if shown else head
 
 
+def variants_of(cfg, console: Console | None = None) -> list:
+    """The experiment's variants. A SAC-robot variant whose training under this recipe is another's runs as that one,
+    with a note (sac-robot+demos under a recipe without demonstrations, preset=paper's or smoke's, is sac-robot)."""
+    out = []
+    for name in cfg.pipeline.variants:
+        v = variant_registry.get(name)
+        if v.policy == variant_registry.SAC_ROBOT:
+            trained = derive(cfg, dict(v.training)).rl
+            made = variant_registry.identify("robot", "truth", v.policy,
+                                             training=variant_registry.training_of(trained))
+            if made is not v and console is not None:
+                console.print(f"[pipeline] {name}: this recipe's SAC-robot has rl.demo_episodes="
+                              f"{trained.demo_episodes}, so it is {made.name}", markup=False)
+            v = made
+        if v not in out:
+            out.append(v)
+    return out
+
+
 def graph(cfg, console: Console | None = None) -> list[Step]:
     """Every step of the experiment, each after the steps it needs."""
     p = cfg.pipeline
-    variants = [variant_registry.get(v) for v in p.variants]
-    acting = {v.policy for v in variants}
+    variants = variants_of(cfg, console)
     robots = list(p.robots) or [cfg.robot.name]
     cols = columns(cfg, console)
     many = dict(seed=len(p.trainings) > 1, il=len(p.il_trainings) > 1, robot=len(robots) > 1)
@@ -193,13 +211,13 @@ def graph(cfg, console: Console | None = None) -> list[Step]:
         for robot in robots:
             on = robot_overrides(cfg, robot)
             rname = robot * many["robot"]
-            sac = {}
-            if variant_registry.SAC_ROBOT in acting:
-                # The same SAC as the skill's, demonstrations included (the robot performs them through the QP).
-                sac = {s: add(Step(_named("train-rl", "SAC-robot", f"seed {s}" * many["seed"], rname, where),
-                                   "train_rl", POLICY, ROBOT_TRAINING_KEYS,
-                                   train | on | {"rl.agent": robot, "seed": s}, unread=TRAIN_UNREAD))
-                       for s in p.trainings}
+            # SAC on the robot: the skill's SAC with each SAC-robot variant's own training settings (sac-robot+demos:
+            # the recipe's demonstrations, which the robot performs through the QP; sac-robot: none).
+            sac = {(v.name, s): add(Step(_named("train-rl", v.name, f"seed {s}" * many["seed"], rname, where),
+                                         "train_rl", POLICY, ROBOT_TRAINING_KEYS,
+                                         train | on | {"rl.agent": robot, "seed": s} | dict(v.training),
+                                         unread=TRAIN_UNREAD))
+                   for v in variants if v.policy == variant_registry.SAC_ROBOT for s in p.trainings}
             vision = None
             if any(v.vision for v in variants):
                 data = point | on | {"seed": p.trainings[0], "collect.skill": data_skill}
@@ -233,7 +251,8 @@ def graph(cfg, console: Console | None = None) -> list[Step]:
                         if variant.policy == variant_registry.IL:
                             over["eval.il_policy"] = il[variant.algo, s]
                         else:
-                            over["eval.policy"] = (sac if variant.policy == variant_registry.SAC_ROBOT else skills)[s]
+                            over["eval.policy"] = sac[variant.name, s] if variant.policy == variant_registry.SAC_ROBOT \
+                                else skills[s]
                         if variant.vision:
                             over["eval.vision"] = vision
                         shown = (f"seed {s}" * (many["il"] if variant.policy == variant_registry.IL else many["seed"]),
@@ -512,7 +531,7 @@ def disk_needed(cfg) -> int:
     """The trainings and the collections (two per robot with vision)."""
     p = cfg.pipeline
     points, robots = len(grid_points(cfg)), len(p.robots) or 1
-    sac = any(variant_registry.get(v).policy == variant_registry.SAC_ROBOT for v in p.variants)
+    sac = sum(v.policy == variant_registry.SAC_ROBOT for v in variants_of(cfg))
     agents = len(p.trainings) * (1 + sac * robots)
     heldout = derive(cfg, {"collect.episodes": p.heldout_episodes})
     return points * (agents * train_rl.disk_needed(cfg) +

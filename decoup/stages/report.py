@@ -26,13 +26,22 @@ from decoup.errors import UserError
 from decoup.progress import rate_text
 from decoup.sim.catalog import CABINET_SETS, DEFAULT_SET
 from decoup.stats import mean_ci95, wilson
-from decoup.variants import TRACKED, VARIANTS
+from decoup.variants import SAC_ROBOT_VARIANTS, TRACKED, VARIANTS
+from decoup.variants import get as get_variant
 
 KIND = REPORT
 SCHEMA_VERSION = 1
 CONTROLLERS = ["qp", "qp_uniform", "ik"]
 SPLITS = ["train", "val", "test"]
-AGENTS = {"floating_gripper": "floating gripper (ours)", "mobile_panda": "mobile Panda (SAC-robot)"}
+SKILL_CURVE = "floating gripper (ours)"
+
+
+def trainer(art: Artifact) -> str:
+    """What a policy is, as Fig. 4 names its curve: the skill, or SAC-robot (which variant) on its robot."""
+    agent = art.manifest.get("agent", "floating_gripper")
+    if agent == "floating_gripper":
+        return SKILL_CURVE
+    return f"{agent} ({cells.sac_robot_variant(art.manifest.get('config', {})).name})"
 
 # The paper's Table I, "Task success rates of different approaches": (success train, success test,
 # episode length train, episode length test).
@@ -128,17 +137,21 @@ def _result(art: Artifact, store: ArtifactStore, recipe: dict | None = None) -> 
     info = json.loads(art.file("eval_info.json").read_text())
     cfg = art.manifest.get("config", {})
     cell = info.get("cell") or cells.cell_key(cfg, store, info["variant"], art.manifest.get("parents", {}))
+    variant = info["variant"]
+    if variant in SAC_ROBOT_VARIANTS and cell["skill"] != "oracle":  # named by its policy's training
+        variant = cells.policy_variant(store, cell["skill"]) or variant
+    own = {f"skill {k}" for k, _ in get_variant(variant).training}  # the variant's settings, not an experiment's
     robot = cell["robot"]
     # Ensembles trained on another body's clouds are an experiment beside the robot's own, never pooled with it.
     other = (("eval.vision", cell["vision"]),) if cell.get("vision") and cell["vision_robot"] != robot else ()
     changed = tuple(tuple(cells.frozen(p)) for key in ("settings", "vision_settings", "skill_settings")
-                    for p in cell.get(key, ()) if p[0] not in (recipe or {})) + other
+                    for p in cell.get(key, ()) if p[0] not in (recipe or {}) and p[0] not in own) + other
     for key, want in (recipe or {}).items():  # judged against the report's recipe instead of the defaults
         ran = cells.lookup(cfg, key, cells.PREDATES.get(key))
-        if info["variant"] in cells.reading(key) and cells.frozen(ran) != cells.frozen(want):
+        if variant in cells.reading(key) and cells.frozen(ran) != cells.frozen(want):
             changed += ((key, cells.frozen(ran)),)
     learned = cell["skill"] != "oracle"
-    return Result(id=art.id, path=art.path, variant=info["variant"], controller=info.get("controller"),
+    return Result(id=art.id, path=art.path, variant=variant, controller=info.get("controller"),
                   split=info["split"], train_size=int(cell["train_size"] if learned else info["train_size"]),
                   split_id=int(cell["split_id"] if learned else info["split_id"]),
                   locked=tuple(info.get("locked_joints") or ()), agg=info["aggregated"], skill=info["skill"],
@@ -296,7 +309,7 @@ def table_i(results: list[Result], prov: Provenance) -> tuple[list[str], list[li
                     prov.cite(f"Table I, {v}, {recipe}, {s}", r)
             cells = _split_cells(prov, f"Table I, {v}, {recipe}", train, test)
             rows.append([v, recipe, *cells[:2], *(fmt_success(r) for r in others), *cells[2:4],
-                         " / ".join(fmt_n(r) for r in (train, test, *others)), *_paper_cells(PAPER_TABLE_I[v])])
+                         " / ".join(fmt_n(r) for r in (train, test, *others)), *_paper_cells(PAPER_TABLE_I.get(v))])
     names = " / ".join(["train", "test", *(s for s, _ in UNSEEN)])
     return ["variant", "recipe", *SPLIT_HEADER[:2], *(h for _, h in UNSEEN), *SPLIT_HEADER[2:], f"n ({names})",
             *PAPER_HEADER], rows
@@ -337,11 +350,11 @@ def section_learning_curves(policies: dict[str, Artifact], out: Path, prov: Prov
 
     lines = ["## Learning curves (Fig. 4)", ""]
     curves, notes = {}, []
-    for agent, name in AGENTS.items():
-        art = policies.get(agent)
-        if art is None:
-            notes.append(f"No {name} policy: run `decoup train-rl --agent {agent}`.")
-            continue
+    if SKILL_CURVE not in policies:
+        notes.append("No floating-gripper policy: run `decoup train-rl`.")
+    if len(policies) == (SKILL_CURVE in policies):
+        notes.append("No SAC-robot policy: run `decoup train-rl --agent mobile_panda`.")
+    for name, art in sorted(policies.items(), key=lambda kv: kv[0] != SKILL_CURVE):
         try:
             curve = _curve(art)
         except (OSError, ValueError, KeyError) as exc:
@@ -349,10 +362,10 @@ def section_learning_curves(policies: dict[str, Artifact], out: Path, prov: Prov
             continue
         size = art.manifest.get("config", {}).get("cabinets", {}).get("train_size")
         curves[f"{name}, {size} cabinets"] = curve
-        prov.cite_artifact(f"Fig. 4, {name}", art.id, f"policy: {agent}")
+        prov.cite_artifact(f"Fig. 4, {name}", art.id, f"policy: {name}")
     if curves:
         learning_curves(curves, out / "learning_curves.png")
-        lines += ["Evaluation success and return of the newest policy of each agent against env steps.", "",
+        lines += ["Evaluation success and return of the newest policy of each kind against env steps.", "",
                   "![learning curves](learning_curves.png)", ""]
     return lines + [line for note in notes for line in (note, "")]
 
@@ -464,7 +477,7 @@ def section_robots(results: list[Result], prov: Provenance) -> list[str]:
     lines = ["## One skill, many robots", ""]
     pool = [r for r in results if r.learned and r.standard and r.split == "test" and r.train_size == 15
             and r.split_id == 0 and not r.locked and all(k in ("robot.base", "eval.vision") for k, _ in r.changed)
-            and (r.variant in ("robot-s", "robot-v") and r.controller == "qp" or r.variant == "sac-robot")]
+            and (r.variant in ("robot-s", "robot-v") and r.controller == "qp" or r.variant in SAC_ROBOT_VARIANTS)]
     if len({r.robot for r in pool}) < 2:
         return lines + ["Fewer than two robots evaluated: run `decoup eval --agent robot --split test robot=fetch` "
                         "(`decoup robots list` shows the robots).", ""]
@@ -531,7 +544,7 @@ def section_joint_velocities(results: list[Result], out: Path, prov: Provenance,
 
     lines = ["## Joint velocities (Fig. 6)", ""]
     traces = {}
-    for v in ("robot-s", "sac-robot"):
+    for v in ("robot-s", *SAC_ROBOT_VARIANTS):
         pool = [r for r in results if r.variant == v and r.main and r.standard and r.train_size == 15
                 and r.split_id == 0]
         for r in sorted(pool, key=lambda r: r.split != "test"):  # the unseen cabinets first
@@ -541,7 +554,7 @@ def section_joint_velocities(results: list[Result], out: Path, prov: Provenance,
                 prov.cite(f"Fig. 6, {v}", r)
                 break
     if not traces:
-        return lines + ["No joint-velocity traces (traces.npz) in robot-s (qp) or sac-robot results: rerun `decoup "
+        return lines + ["No joint-velocity traces (traces.npz) in robot-s (qp) or SAC-robot results: rerun `decoup "
                         "eval --agent robot` with traces recorded.", ""]
     joint_velocities(traces, out / "joint_velocities.png", vel_limit,
                      [f"joint {i + 1}" for i in range(ARM.stop - ARM.start)])
@@ -679,7 +692,7 @@ def run(cfg) -> int:
     check(cfg)
     store = ArtifactStore(config.outputs_dir(cfg))
     results, skipped = load_results(store, experiment_results(cfg, store), recipe_of(cfg))
-    policies = {a.manifest.get("agent", "floating_gripper"): a for a in store.list(POLICY)}  # newest of each agent
+    policies = {trainer(a): a for a in store.list(POLICY)}  # the newest of each kind
     # Figures go to a scratch folder first: the artifact's parents must be known when it is opened.
     with tempfile.TemporaryDirectory() as scratch:
         text, header, rows, prov = build(results, policies, skipped, store.root, Path(scratch),
