@@ -7,7 +7,12 @@
 2. collection env-steps/s of TorchRL's Collector over the DrawerEnv adapter (one env, random policy) versus bare
    `env.step` on the same ManiSkill env; plus the two-worker ParallelEnv throughput for reference.
 
+3. with `--against KEY=VALUE ...`: the train-rl update under the run's settings against the same update with those
+   settings changed (e.g. `--against rl.hidden=[256,256]`), alternating in one process, the recipe's networks
+   (LayerNorm critics, relative features) on both sides; collection is skipped.
+
     .venv/bin/python benchmarks/train_rl.py [--updates 300] [--rounds 5] [--steps 1000] [key=value ...]
+    .venv/bin/python benchmarks/train_rl.py --against rl.hidden=[256,256] [--updates 300] [--rounds 5]
 """
 
 from __future__ import annotations
@@ -121,6 +126,26 @@ def bench_updates(cfg, specs, n_updates: int, rounds: int) -> dict:
     return out
 
 
+def bench_against(cfg, other, specs, n_updates: int, rounds: int) -> dict:
+    """updates/s of the train-rl update under `cfg` and under `other`, alternating."""
+    sides = {}
+    for name, c in (("run", cfg), ("against", other)):
+        trainer = Trainer(c, specs, work=config.outputs_dir(c) / f"bench-work-{name}")
+        fill(trainer, 20_000)
+        sides[name] = trainer
+    rates = {k: [] for k in sides}
+    for _ in range(rounds):
+        for name, trainer in sides.items():
+            t = time.perf_counter()
+            trainer.update(n_updates)
+            rates[name].append(n_updates / (time.perf_counter() - t))
+    for trainer in sides.values():
+        trainer.eval_env.close()
+    med = {k: sorted(v)[rounds // 2] for k, v in rates.items()}
+    return dict(run_updates_per_s=round(med["run"], 1), against_updates_per_s=round(med["against"], 1),
+                ratio_against_vs_run=round(med["against"] / med["run"], 3))
+
+
 def bench_collection(cfg, specs, steps: int) -> dict:
     from torchrl.collectors import Collector
     from torchrl.envs import SerialEnv
@@ -164,8 +189,19 @@ def main():
     ap.add_argument("--updates", type=int, default=300)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--against", nargs="+", default=None, metavar="KEY=VALUE",
+                    help="compare the update with these settings changed (the recipe's networks on both sides)")
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
+    if args.against:
+        cfg = config.load(["outputs_dir=/tmp/decoup-bench", *args.overrides])
+        other = config.load(["outputs_dir=/tmp/decoup-bench", *args.overrides, *args.against])
+        torch.manual_seed(0)
+        out = bench_against(cfg, other, catalog.select(cfg.cabinets), args.updates, args.rounds)
+        print(json.dumps(dict(updates=out, against=args.against, hidden=[list(cfg.rl.hidden), list(other.rl.hidden)],
+                              batch=[cfg.rl.batch_size, other.rl.batch_size], threads=torch.get_num_threads())),
+              flush=True)
+        return
     # Plain MLPs on both sides (the reference has no LayerNorm, relative features or demonstration batches).
     cfg = config.load(["outputs_dir=/tmp/decoup-bench", "rl.critic_layer_norm=false", "rl.relative_features=false",
                        "rl.demo_episodes=0", *args.overrides])
