@@ -107,7 +107,7 @@ def trained(store: ArtifactStore, kind: str, ref: str) -> tuple[int, str, int, i
     recipe = str(cfg.get("preset_name", ""))
     if kind == IL_POLICY:
         cabinets = _parent(art, DATASET).manifest["config"]["cabinets"]
-        sections, robot = training_sections(IL_POLICY), None
+        sections, robot, sac_robot = training_sections(IL_POLICY), None, False
     else:
         sac_robot = art.manifest.get("agent", "floating_gripper") != "floating_gripper"
         sections = training_sections("sac-robot" if sac_robot else "skill")

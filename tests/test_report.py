@@ -481,3 +481,20 @@ def test_settings_the_report_is_given_are_its_recipe(tmp_path):
     assert cell.agg["success_rate"] == 0.1
     today = report._one(results, variant="robot-s", split="test", changed=(("controller.track", "commanded"),))
     assert today.agg["success_rate"] == 0.5  # today's default, off the recipe: an experiment
+
+
+def test_an_il_policy_is_judged_by_its_own_training_settings(tmp_path):
+    # what eval records for bc-robot / bcq-robot: the IL policy's seed, recipe and training cabinets (its dataset's)
+    s = ArtifactStore(tmp_path)
+    data_cfg = json.loads(json.dumps(BASE))
+    data_cfg["cabinets"].update(split="train", train_size=10)
+    with s.write("dataset", schema_version=1, config=data_cfg) as d:
+        (d.dir / "info.json").write_text("{}")
+    il_cfg = json.loads(json.dumps(BASE))
+    il_cfg["seed"] = 3
+    il_cfg["il"].update(algo="bcq", steps=il_cfg["il"]["steps"] + 1)
+    with s.write("il-policy", schema_version=1, config=il_cfg, parents={"dataset": d.run_id}) as w:
+        (w.dir / "model.pt").write_bytes(b"")
+    seed, recipe, train_size, split_id, off = cells.trained(s, "il-policy", w.run_id)
+    assert (seed, recipe, train_size, split_id) == (3, "smoke", 10, 0)
+    assert ("skill il.steps", il_cfg["il"]["steps"]) in off  # another budget: an experiment
