@@ -3,7 +3,8 @@
 Variants (the paper's Table I): `ee-s` (`eval.agent=ee`: the floating gripper itself), `robot-s`
 (`eval.agent=robot`: the mobile Panda tracking it through the whole-body controller), `ee-v` / `robot-v`
 (`eval.state=vision`: the object part of the state comes from the PointNet ensembles, seeing through the robot's
-body cameras), `sac-robot` (a policy trained on the robot itself), and `bc-robot` / `bcq-robot` (`eval.il_policy`:
+body cameras), `sac-robot` / `sac-robot+demos` (a policy trained on the robot itself, without or with oracle
+demonstrations: told apart by its training), and `bc-robot` / `bcq-robot` (`eval.il_policy`:
 an il-policy artifact of `decoup train-il` drives the robot from its point cloud and proprioception). The skill is
 a policy artifact or the oracle.
 
