@@ -5,8 +5,8 @@ does) loads no simulator: `select(cab_cfg)` returns the cabinets a run uses (exp
 configured split) and `sides(cab_cfg)` maps each cabinet id the source holds to train | val | test. A test-only
 source's cabinets are all test cabinets (for reporting only): it refuses the train and val splits, and its sides
 default to "test" for every cabinet it selects. `root` is what `cabinets.root` must point at (None: the source needs
-no files of the user's); `installed` is a function that raises a one-line error naming the install command when the
-optional extra the source reads from is missing (None: always there).
+no files of the user's); `installed_fn` names a function that raises a one-line error naming the install command
+when the optional extra the source reads from is missing (None: always there).
 
 Adding a source: write its select (and sides, unless every cabinet is a test cabinet) in a module of its own and add
 an entry here; `decoup cabinets list cabinets.source=<name>` shows what it selects.
